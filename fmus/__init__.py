@@ -1,0 +1,1 @@
+"""FMU scripts (one folder each, unique module names sfmi_*)."""

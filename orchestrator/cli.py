@@ -1,0 +1,74 @@
+"""`stretcher-fmi` command line: thin argparse subcommands over library functions.
+
+Each command module exposes ``register(subparsers)``, which adds its parser and sets
+``func`` (called with the parsed args, returns an exit code). Errors of this package print as
+one line on stderr (exit 2 for bad input, 1 for a failed run); ``--debug`` shows the traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Command modules, in the order `--help` lists them.
+COMMAND_MODULES = [
+    "orchestrator.cmd_run",
+    "orchestrator.cmd_compare",
+    "orchestrator.cmd_evaluate",
+    "orchestrator.cmd_params",
+    "orchestrator.cmd_build",
+    "orchestrator.cmd_export",
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own usage errors: one line, exit 2
+        self.exit(2, f"stretcher-fmi: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="stretcher-fmi",
+        description="Co-simulate an ambulance stretcher isolator with FMI components, "
+                    "evaluate ride comfort per ISO 2631-1, compare isolator variants.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # a command not written yet
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from stretcher_fmi.errors import StretcherError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except StretcherError as exc:
+        if args.debug:
+            raise
+        print(f"stretcher-fmi {args.command}: error: {exc.one_line()}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"stretcher-fmi {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (OSError, ValueError) as exc:
+        if args.debug:
+            raise
+        msg = " ".join(str(exc).split())
+        print(f"stretcher-fmi {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

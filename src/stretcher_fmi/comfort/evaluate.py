@@ -1,0 +1,207 @@
+"""Comfort evaluation of a recumbent patient and a seated attendant; isolation and shock figures.
+
+Postures (`POSTURES`: location_axis → (weighting, axis factor k)); axes are the vehicle's
+(x forward, y left, z up), so "z" is vertical whatever the body's own axes are:
+
+- recumbent, after ISO 2631-1:1997 Tables 1 and 2 and 8.2: under the pelvis Wd, Wd, Wk for
+  x, y, z with k = 1 (Table 1: "horizontal recumbent" Wd, "vertical recumbent (except head)"
+  Wk); under the head Wj vertical (Table 2); at the feet Wk vertical ("vertical recumbent").
+  The total value a_v combines the pelvis axes only; head and feet are reported on their own,
+  as ISO 2631-1 gives no factors to add them. GB/T 18368-2001 (comfort evaluation of
+  whole-body vibration in the recumbent position) is the standard the thesis used for this; we
+  have no copy, so its locations, factors and any head/feet combination could not be
+  confirmed and are not used.
+- seated, ISO 2631-1:1997 8.2 (comfort): seat surface x, y, z Wd, Wd, Wk with k = 1, 1, 1;
+  seat-back x Wc (k = 0.8), y, z Wd (k = 0.5, 0.4); feet x, y, z Wk (k = 0.25, 0.25, 0.4).
+  Point totals per location and the overall total √Σ(point totals²) (8.2).
+  GB/T 4970-1996 and QC/T 677-2001 (random-input running tests: cars, sleeper buses) follow
+  ISO 2631-1 per the thesis; their own factors could not be confirmed (no copy).
+
+Isolation efficiency η = (1 − a_w,deck / a_w,floor) × 100 %, design target ≥ 30 % (thesis).
+Shock (thesis, Simulink bump/pit study): peak accelerations, shock efficiency
+(1 − peak deck / peak floor) × 100 %, peak relative displacement, settling time of the response
+to 5 % of its peak (time from the peak until it stays within ±5 % of the peak value).
+"""
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..errors import InputError
+from . import metrics as m
+from .octave import third_octave
+from .weighting import apply_weighting, get_weighting
+
+POSTURES: dict[str, dict[str, tuple[str, float]]] = {
+    "recumbent": {
+        "pelvis_x": ("Wd", 1.0), "pelvis_y": ("Wd", 1.0), "pelvis_z": ("Wk", 1.0),
+        "head_z": ("Wj", 1.0), "feet_z": ("Wk", 1.0),
+    },
+    "seated": {
+        "seat_x": ("Wd", 1.0), "seat_y": ("Wd", 1.0), "seat_z": ("Wk", 1.0),
+        "back_x": ("Wc", 0.8), "back_y": ("Wd", 0.5), "back_z": ("Wd", 0.4),
+        "feet_x": ("Wk", 0.25), "feet_y": ("Wk", 0.25), "feet_z": ("Wk", 0.4),
+    },
+}
+# locations whose axes form the total value a_v of each posture
+TOTAL_LOCATIONS = {"recumbent": ("pelvis",), "seated": ("seat", "back", "feet")}
+ISOLATION_TARGET = 30.0  # %, the thesis's design requirement
+
+_NAME = re.compile(r"^(?P<loc>[a-z][a-z0-9]*?)(?:_?a)?_?(?P<axis>[xyz])$")
+
+
+def parse_channel(name: str) -> tuple[str, str] | None:
+    """(location, axis) from names like pelvis_az, seat_z, back_x, headaz; None if no axis."""
+    mt = _NAME.match(name.strip().lower())
+    return (mt.group("loc"), mt.group("axis")) if mt else None
+
+
+def default_weighting(name: str, posture: str = "recumbent") -> str:
+    """Weighting for a channel name: the posture's table, else head* → Wj, *z → Wk, *x/*y → Wd."""
+    key = canonical_key(name)
+    table = POSTURES[_posture(posture)]
+    if key in table:
+        return table[key][0]
+    low = name.strip().lower()
+    if low.startswith("head"):
+        return "Wj"
+    parsed = parse_channel(name)
+    if parsed is None:
+        raise InputError(f"cannot infer a weighting for column {name!r}: "
+                         f"give it as --column {name}=Wk (or Wd, Wj ...)")
+    return "Wk" if parsed[1] == "z" else "Wd"
+
+
+def canonical_key(name: str) -> str | None:
+    parsed = parse_channel(name)
+    return f"{parsed[0]}_{parsed[1]}" if parsed else None
+
+
+def _posture(posture: str) -> str:
+    if posture not in POSTURES:
+        raise InputError(f"unknown posture {posture!r} (use {' or '.join(POSTURES)})")
+    return posture
+
+
+def _finite(v):
+    return float(v) if v is not None and math.isfinite(v) else None
+
+
+def weighted_rms(signal, fs: float, weighting, method: str = "sos") -> float:
+    """Frequency-weighted r.m.s. a_w (m/s²) of an acceleration signal (ISO 2631-1 6.1)."""
+    return m.rms(apply_weighting(signal, fs, weighting, method))
+
+
+def summarize_channel(signal, fs: float, weighting, method: str = "sos", tau: float = 1.0,
+                      f_low: float = 0.5, f_high: float = 80.0) -> dict:
+    """All comfort figures of one acceleration channel, JSON-ready (None for ±inf/NaN).
+
+    Keys: weighting, aw, vdv, mtvv, crest_factor, comfort, level_db, msdv, peak_weighted,
+    duration_s, adequacy {…}, aw_third_octave, third_octave {centre_hz, rms, weighted_rms}.
+    `third_octave.rms` is the unweighted band r.m.s.; aw_third_octave the band-method a_w.
+    """
+    w = get_weighting(weighting)
+    x = np.asarray(signal, dtype=float)
+    aw_t = apply_weighting(x, fs, w, method)
+    aw = m.rms(aw_t)
+    bands = third_octave(x, fs, f_low, f_high)
+    return {
+        "weighting": w.name,
+        "aw": aw,
+        "vdv": m.vdv(aw_t, fs),
+        "mtvv": m.mtvv(aw_t, fs, tau),
+        "crest_factor": m.crest_factor(aw_t),
+        "comfort": m.comfort_label(aw),
+        "level_db": _finite(m.level_db(aw)),
+        "msdv": m.msdv(aw_t, fs),
+        "peak_weighted": float(np.max(np.abs(aw_t))),
+        "duration_s": x.size / float(fs),
+        "adequacy": m.adequacy(aw_t, fs, tau),
+        "aw_third_octave": bands.aw(w),
+        "third_octave": {"centre_hz": bands.centre_hz.tolist(), "rms": bands.rms.tolist(),
+                         "weighted_rms": bands.weighted(w).tolist()},
+    }
+
+
+def evaluate_posture(signals: Mapping[str, np.ndarray], fs: float, posture: str = "recumbent",
+                     method: str = "sos") -> dict:
+    """Evaluate channels named by location and axis (pelvis_az, seat_x, ...) for a posture.
+
+    Returns {"posture", "channels": {name: summary + "k"}, "point_values": {location: a_v},
+    "total_value", "total_comfort"}; names the posture does not know raise InputError.
+    """
+    table = POSTURES[_posture(posture)]
+    channels, by_location = {}, {}
+    for name, sig in signals.items():
+        key = canonical_key(name)
+        if key not in table:
+            raise InputError(f"channel {name!r} is not a {posture} location/axis "
+                             f"(known: {', '.join(table)})")
+        weighting, k = table[key]
+        summary = summarize_channel(sig, fs, weighting, method)
+        summary["k"] = k
+        channels[name] = summary
+        loc = key.split("_")[0]
+        if loc in TOTAL_LOCATIONS[posture]:
+            by_location.setdefault(loc, {})[key] = summary["aw"]
+    points = {loc: m.total_value(vals, {kk: table[kk][1] for kk in vals})
+              for loc, vals in by_location.items()}
+    total = math.sqrt(sum(v * v for v in points.values())) if points else None
+    return {"posture": posture, "channels": channels, "point_values": points,
+            "total_value": total,
+            "total_comfort": m.comfort_label(total) if total is not None else None}
+
+
+def isolation_efficiency(aw_deck: float, aw_floor: float) -> float:
+    """η = (1 − a_w,deck / a_w,floor) × 100 %."""
+    if not aw_floor > 0.0:
+        raise InputError(f"isolation efficiency needs a floor a_w > 0, got {aw_floor!r}")
+    return (1.0 - float(aw_deck) / float(aw_floor)) * 100.0
+
+
+def isolation_report(deck, floor, fs: float, weighting="Wk", target: float = ISOLATION_TARGET,
+                     method: str = "sos") -> dict:
+    """Weighted r.m.s. of deck and floor accelerations, η and whether it meets the target."""
+    aw_deck = weighted_rms(deck, fs, weighting, method)
+    aw_floor = weighted_rms(floor, fs, weighting, method)
+    eta = isolation_efficiency(aw_deck, aw_floor)
+    return {"weighting": get_weighting(weighting).name, "aw_deck": aw_deck,
+            "aw_floor": aw_floor, "efficiency_percent": eta, "target_percent": float(target),
+            "meets_target": eta >= target}
+
+
+def settling_time(signal, fs: float, fraction: float = 0.05) -> float:
+    """Seconds from the peak of |signal| until it stays within fraction × peak; inf if never."""
+    x = np.abs(np.asarray(signal, dtype=float))
+    if x.size == 0:
+        raise InputError("settling time of an empty signal")
+    p = int(np.argmax(x))
+    if x[p] == 0.0:
+        return 0.0
+    above = np.flatnonzero(x > fraction * x[p])
+    last = int(above[-1])
+    if last == x.size - 1:
+        return math.inf
+    return (last + 1 - p) / float(fs)
+
+
+def shock_metrics(floor_acc, deck_acc, fs: float, relative_displacement=None,
+                  fraction: float = 0.05) -> dict:
+    """Peak accelerations, shock efficiency, peak relative displacement, settling time."""
+    floor_acc = np.asarray(floor_acc, dtype=float)
+    deck_acc = np.asarray(deck_acc, dtype=float)
+    peak_floor = float(np.max(np.abs(floor_acc)))
+    peak_deck = float(np.max(np.abs(deck_acc)))
+    if not peak_floor > 0.0:
+        raise InputError("shock efficiency needs a floor acceleration with a non-zero peak")
+    out = {"peak_floor": peak_floor, "peak_deck": peak_deck,
+           "shock_efficiency_percent": (1.0 - peak_deck / peak_floor) * 100.0,
+           "settling_time_s": _finite(settling_time(deck_acc, fs, fraction)),
+           "peak_relative_displacement": None}
+    if relative_displacement is not None:
+        out["peak_relative_displacement"] = float(np.max(np.abs(
+            np.asarray(relative_displacement, dtype=float))))
+    return out

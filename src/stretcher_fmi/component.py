@@ -1,0 +1,260 @@
+"""The contract every physical component follows, with no FMI in it.
+
+A component declares its parameters, input and output ports and states once; the FMU glue
+(`stretcher_fmi.fmu_glue`), the completed modelDescription, the SSP connectors and the
+monolithic reference all read these declarations.
+
+Two forms of the same physics:
+- continuous: ``derivatives(t, x, u)`` and ``output_map(t, x, u)``, used by the monolithic
+  reference (one ODE for the whole chain) and by the default fixed-step integrator;
+- stepping: ``initialize``/``do_step``/``outputs``, used by the FMU. Inputs may be
+  extrapolated linearly within a communication step from the last two samples
+  (``input_extrapolation`` = 1), which turns zero-order hold into first-order prediction.
+
+Everything per step uses plain Python floats and lists: numpy calls on 3-element vectors cost
+more than the arithmetic (measured, DESIGN.md section 6).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .errors import ParameterError
+
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter: FMI causality=parameter, variability=fixed (or tunable)."""
+
+    name: str
+    default: float | int | str
+    unit: str = ""
+    min: float = -INF
+    max: float = INF
+    description: str = ""
+    kind: str = "real"  # real | integer | boolean | string
+
+    def check(self, component: str, value):
+        """Return the value converted to its kind, or raise ParameterError."""
+        if self.kind == "string":
+            return str(value)
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(component, self.name, f"must be a number, got {value!r}") from None
+        if not math.isfinite(v):
+            raise ParameterError(component, self.name, f"must be finite, got {value!r}")
+        if v < self.min or v > self.max:
+            raise ParameterError(
+                component, self.name,
+                f"= {v:g} is outside its range [{self.min:g}, {self.max:g}] {self.unit}".rstrip())
+        if self.kind in ("integer", "boolean"):
+            if v != int(v):
+                raise ParameterError(component, self.name, f"must be an integer, got {value!r}")
+            return int(v)
+        return v
+
+
+@dataclass(frozen=True)
+class Port:
+    """An input or output signal (FMI Real, continuous)."""
+
+    name: str
+    unit: str = ""
+    description: str = ""
+    extrapolate: bool = True  # may be linearly extrapolated within a step (inputs only)
+
+
+@dataclass(frozen=True)
+class State:
+    """An internal continuous state, registered as an FMI local so get/set FMU state is exact."""
+
+    name: str
+    unit: str = ""
+    description: str = ""
+
+
+EXTRAPOLATION = Param("input_extrapolation", 1, "", 0, 1,
+                      "0: hold inputs constant over a communication step; "
+                      "1: extrapolate them linearly from the last two samples", "integer")
+SUBSTEPS = Param("substeps", 1, "", 1, 1000,
+                 "internal integration sub-steps per communication step", "integer")
+
+
+class Component:
+    """Base class. Subclasses set the declarations and implement the physics."""
+
+    NAME = "Component"
+    DESCRIPTION = ""
+    PARAMETERS: tuple[Param, ...] = ()
+    INPUTS: tuple[Port, ...] = ()
+    OUTPUTS: tuple[Port, ...] = ()
+    STATES: tuple[State, ...] = ()
+    # output name -> names of the inputs it depends on directly (feedthrough); outputs not
+    # listed depend on states only. Used for the modelDescription and the master's ordering.
+    FEEDTHROUGH: dict[str, tuple[str, ...]] = {}
+
+    def __init__(self, **params):
+        self.p: dict = {}
+        for spec in self.parameter_specs():
+            self.p[spec.name] = spec.default
+        self.set_parameters(params)
+        self.x: list[float] = [0.0] * len(self.STATES)
+        self._u_prev: list[float] | None = None
+        self.setup()
+        self.reset()
+
+    # ---- declarations -------------------------------------------------------------------
+    @classmethod
+    def parameter_specs(cls) -> tuple[Param, ...]:
+        return tuple(cls.PARAMETERS) + (EXTRAPOLATION, SUBSTEPS)
+
+    @classmethod
+    def parameter_spec(cls, name: str) -> Param:
+        for spec in cls.parameter_specs():
+            if spec.name == name:
+                return spec
+        raise ParameterError(cls.NAME, name, "is not a parameter of this component")
+
+    @classmethod
+    def input_names(cls) -> list[str]:
+        return [p.name for p in cls.INPUTS]
+
+    @classmethod
+    def output_names(cls) -> list[str]:
+        return [p.name for p in cls.OUTPUTS]
+
+    def set_parameters(self, values: dict) -> None:
+        """Check and store parameter values; call setup() afterwards to apply them."""
+        for name, value in values.items():
+            self.p[name] = self.parameter_spec(name).check(self.NAME, value)
+
+    def check_parameters(self) -> None:
+        """Re-check every value against its range (the FMU calls it at initialisation)."""
+        for spec in self.parameter_specs():
+            self.p[spec.name] = spec.check(self.NAME, self.p[spec.name])
+        self.check_consistency()
+
+    def check_consistency(self) -> None:
+        """Cross-parameter checks; raise ParameterError. Override where needed."""
+
+    # ---- physics hooks ------------------------------------------------------------------
+    def setup(self) -> None:
+        """Derive internal constants from self.p (called after parameter changes)."""
+
+    def reset(self) -> None:
+        """Put the states at the start (static equilibrium)."""
+        self.x = [0.0] * len(self.STATES)
+        self._u_prev = None
+
+    def initialize(self, t0: float, u: list[float]) -> None:
+        """Called once with the inputs at the start time, after parameters are final."""
+        self._u_prev = list(u)
+
+    def derivatives(self, t: float, x: list[float], u: list[float]) -> list[float]:
+        return []
+
+    def output_map(self, t: float, x: list[float], u: list[float]) -> list[float]:
+        raise NotImplementedError  # pragma: no cover - every component overrides it
+
+    # ---- stepping (used by the FMU glue) ------------------------------------------------
+    def input_rates(self, h: float, u: list[float]) -> list[float]:
+        """Per-input slope for linear extrapolation over the coming step."""
+        prev = self._u_prev
+        if prev is None or not self.p["input_extrapolation"] or h <= 0.0:
+            return [0.0] * len(u)
+        inv = 1.0 / h
+        return [(a - b) * inv if port.extrapolate else 0.0
+                for a, b, port in zip(u, prev, self.INPUTS)]
+
+    def do_step(self, t: float, h: float, u: list[float]) -> None:
+        """Advance the states from t to t+h with inputs u sampled at t (classic RK4)."""
+        r = self.input_rates(h, u)
+        n = self.p["substeps"]
+        dt = h / n
+        x = self.x
+        f = self.derivatives
+        for k in range(n):
+            ts = k * dt
+            u0 = [a + b * ts for a, b in zip(u, r)]
+            um = [a + b * (ts + 0.5 * dt) for a, b in zip(u, r)]
+            u1 = [a + b * (ts + dt) for a, b in zip(u, r)]
+            tk = t + ts
+            k1 = f(tk, x, u0)
+            k2 = f(tk + 0.5 * dt, [xi + 0.5 * dt * ki for xi, ki in zip(x, k1)], um)
+            k3 = f(tk + 0.5 * dt, [xi + 0.5 * dt * ki for xi, ki in zip(x, k2)], um)
+            k4 = f(tk + dt, [xi + dt * ki for xi, ki in zip(x, k3)], u1)
+            x = [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+                 for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+        self.x = x
+        self._u_prev = list(u)
+        self._u_last_rate = r
+        self._h_last = h
+
+    def extrapolated_inputs(self, u: list[float]) -> list[float]:
+        """The inputs as the step just taken saw them at its end (u + r·h)."""
+        r = getattr(self, "_u_last_rate", None)
+        if r is None:
+            return u
+        h = self._h_last
+        return [a + b * h for a, b in zip(u, r)]
+
+    def outputs(self, t: float, u: list[float]) -> list[float]:
+        return self.output_map(t, self.x, u)
+
+
+@dataclass
+class LinearStepper:
+    """Exact discretisation of dx/dt = A x + B u for inputs linear within the step.
+
+    With u(τ) = u_k + r·τ: x(h) = Φ x + Γ0 u_k + Γ1 r, from the exponential of the
+    augmented matrix [[A, B, 0], [0, 0, I], [0, 0, 0]]·h (numpy only, so FMUs need no scipy).
+    """
+
+    A: object
+    B: object
+    h: float
+    phi: object = field(init=False)
+    gamma0: object = field(init=False)
+    gamma1: object = field(init=False)
+
+    def __post_init__(self):
+        import numpy as np
+        A = np.asarray(self.A, float)
+        B = np.asarray(self.B, float)
+        n, m = A.shape[0], B.shape[1]
+        M = np.zeros((n + 2 * m, n + 2 * m))
+        M[:n, :n] = A
+        M[:n, n:n + m] = B
+        M[n:n + m, n + m:] = np.eye(m)
+        E = expm(M * self.h)
+        self.phi = E[:n, :n].copy()
+        self.gamma0 = E[:n, n:n + m].copy()
+        self.gamma1 = E[:n, n + m:].copy()
+
+    def step(self, x, u, r):
+        return self.phi @ x + self.gamma0 @ u + self.gamma1 @ r
+
+
+def expm(M):
+    """Matrix exponential by scaling and squaring with a Taylor series (numpy only).
+
+    Accurate to round-off for the well-scaled matrices of a step (tested against scipy).
+    """
+    import numpy as np
+    M = np.asarray(M, float)
+    norm = np.linalg.norm(M, 1)
+    s = max(0, int(math.ceil(math.log2(norm))) + 1) if norm > 0.5 else 0
+    A = M / (2.0 ** s)
+    E = np.eye(M.shape[0])
+    term = np.eye(M.shape[0])
+    for k in range(1, 24):
+        term = term @ A / k
+        E = E + term
+        if np.abs(term).max() < 1e-18 * max(1.0, np.abs(E).max()):
+            break
+    for _ in range(s):
+        E = E @ E
+    return E

@@ -1,0 +1,60 @@
+"""Exceptions that carry their context; the CLI turns them into one-line messages.
+
+`InputError` is the user's fault (bad file, bad value): exit code 2.
+`SimulationError` is a failure during a run (FMU error, divergence): exit code 1.
+"""
+from __future__ import annotations
+
+
+class StretcherError(Exception):
+    """Base class: every error of this package renders as one line."""
+
+    exit_code = 1
+
+    def one_line(self) -> str:
+        return " ".join(str(self).split())
+
+
+class InputError(StretcherError, ValueError):
+    """Bad user input: a wrong file, a missing column, a value out of range."""
+
+    exit_code = 2
+
+    def __init__(self, message: str, *, source: str | None = None):
+        self.source = source
+        super().__init__(f"{source}: {message}" if source else message)
+
+
+class ParameterError(InputError):
+    """A parameter value outside its declared range, or unknown."""
+
+    def __init__(self, component: str, name: str, message: str):
+        self.component = component
+        self.name = name
+        super().__init__(f"parameter '{name}' {message}", source=component)
+
+
+class SimulationError(StretcherError, RuntimeError):
+    """A run failed: names the component, the FMI call and the time."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, *, component: str | None = None,
+                 call: str | None = None, time: float | None = None,
+                 status: str | None = None):
+        self.component, self.call, self.time, self.status = component, call, time, status
+        where = []
+        if component:
+            where.append(component)
+        if call:
+            where.append(call)
+        if time is not None:
+            where.append(f"t={time:.6g} s")
+        if status:
+            where.append(status)
+        prefix = " ".join(where)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+class DivergenceError(SimulationError):
+    """A non-finite or runaway signal: suggests a smaller step."""

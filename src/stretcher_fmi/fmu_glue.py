@@ -1,0 +1,240 @@
+"""Shared FMI 2.0 glue: turns a `Component` into a pythonfmu slave.
+
+An FMU script in `fmus/` is a few lines: import the physics class and decorate an empty
+``class Name(Fmi2Slave)`` with ``@component_fmu(Physics)`` (pythonfmu's loader finds the
+class by that exact ``class X(Fmi2Slave):`` line, so the script must keep that form). Everything FMI-specific lives here once:
+- variables registered from the component's declarations (parameters, inputs, outputs, and
+  every state as a local, so get/set FMU state rolls back exactly);
+- all Real values in one flat list indexed by value reference, so getReal/setReal are one
+  cached ``itemgetter`` call instead of a Python getter per variable (pythonfmu's default);
+- direct-feedthrough outputs recomputed lazily after inputs change;
+- parameter ranges checked at initialisation; any exception is logged with its context and
+  re-raised, which pythonfmu's C wrapper turns into fmi2Error (never a crash of the importer).
+"""
+from __future__ import annotations
+
+import math
+from operator import itemgetter
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+from .errors import SimulationError
+
+_KINDS = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
+
+
+class ComponentSlave(Fmi2Slave):
+    """Base slave; subclasses set COMPONENT (a stretcher_fmi.component.Component subclass)."""
+
+    COMPONENT = None
+    author = "stretcher-fmi"
+    license = "MIT"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        cls = self.COMPONENT
+        self.description = cls.DESCRIPTION or cls.__doc__ and cls.__doc__.strip().splitlines()[0]
+        self.model = cls()
+        self.model.resources = self.resources
+        self._r: list[float] = []
+        self._getters: dict[tuple, itemgetter] = {}
+        self._time = 0.0
+        self._initialized = False
+        self._stale = True
+        for spec in cls.parameter_specs():
+            self._register_parameter(spec)
+        self._i0 = len(self.vars)
+        for port in cls.INPUTS:
+            self._register_real(port.name, Fmi2Causality.input, port.description, 0.0,
+                                variability=Fmi2Variability.continuous)
+        self._o0 = len(self.vars)
+        for port in cls.OUTPUTS:
+            self._register_real(port.name, Fmi2Causality.output, port.description, None,
+                                variability=Fmi2Variability.continuous)
+        self._o1 = len(self.vars)
+        self._s0 = len(self.vars)
+        for j, state in enumerate(cls.STATES):
+            self._register_state(j, state)
+        self._refresh_outputs()
+
+    # ---- registration -------------------------------------------------------------------
+    def _register_real(self, name, causality, description, start, variability, initial=None):
+        vr = len(self.vars)
+        self._r.append(0.0 if start is None else float(start))
+        getter = (lambda: self._r[vr])
+        setter = (lambda v: self._set_one(vr, v))
+        if causality == Fmi2Causality.output:
+            initial = Fmi2Initial.calculated
+        self.register_variable(Real(name, causality=causality, description=description,
+                                    variability=variability, initial=initial,
+                                    getter=getter, setter=setter))
+
+    def _register_parameter(self, spec):
+        kind = _KINDS[spec.kind]
+        if spec.kind == "real":
+            self._register_real(spec.name, Fmi2Causality.parameter, spec.description,
+                                spec.default, Fmi2Variability.fixed, Fmi2Initial.exact)
+            return
+        name = spec.name
+        self._r.append(0.0)
+        convert = {"integer": int, "boolean": bool, "string": str}[spec.kind]
+        self.register_variable(kind(
+            name, causality=Fmi2Causality.parameter, description=spec.description,
+            variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
+            getter=lambda: convert(self.model.p[name]),
+            setter=lambda v: self._set_nonreal(name, v)))
+
+    def _register_state(self, j, state):
+        vr = len(self.vars)
+        self._r.append(0.0)
+
+        def getter(j=j):
+            return self.model.x[j]
+
+        def setter(v, j=j):
+            x = list(self.model.x)
+            x[j] = float(v)
+            self.model.x = x
+            self._stale = True
+
+        self.register_variable(Real(f"state.{state.name}", causality=Fmi2Causality.local,
+                                    description=state.description,
+                                    variability=Fmi2Variability.continuous,
+                                    initial=Fmi2Initial.calculated,
+                                    getter=getter, setter=setter))
+        del vr
+
+    def _set_one(self, vr, value):
+        self._r[vr] = float(value)
+        if vr < self._i0:
+            self._set_param(vr, value)
+        self._stale = True
+
+    def _set_param(self, vr, value):
+        name = self.vars[vr].name
+        if self._initialized:
+            raise SimulationError(f"parameter '{name}' is fixed after initialisation",
+                                  component=self.instance_name, call="fmi2SetReal")
+        self.model.p[name] = float(value)
+
+    def _set_nonreal(self, name, value):
+        if self._initialized:
+            raise SimulationError(f"parameter '{name}' is fixed after initialisation",
+                                  component=self.instance_name, call="fmi2Set")
+        self.model.p[name] = value
+
+    # ---- fast value access --------------------------------------------------------------
+    def get_real(self, vrs):
+        if self._stale:
+            self._refresh_outputs()
+        key = tuple(vrs)
+        getter = self._getters.get(key)
+        if getter is None:
+            for vr in key:
+                if vr >= self._s0:  # states live in the model; read them through getters
+                    return [float(self.vars[v].getter()) for v in key]
+            getter = itemgetter(*key) if len(key) > 1 else (lambda r, k=key[0]: (r[k],))
+            self._getters[key] = getter
+        return list(getter(self._r))
+
+    def set_real(self, vrs, values):
+        r = self._r
+        i0, o0 = self._i0, self._o0
+        for vr, v in zip(vrs, values):
+            if i0 <= vr < o0:
+                r[vr] = v
+            else:
+                self.vars[vr].setter(v)
+        self._stale = True
+
+    def _refresh_outputs(self):
+        self._r[self._o0:self._o1] = self.model.outputs(self._time, self._r[self._i0:self._o0])
+        self._stale = False
+
+    # ---- FMI calls ----------------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._time = float(start_time)
+
+    def exit_initialization_mode(self):
+        try:
+            self.model.check_parameters()
+            self.model.setup()
+            self.model.reset()
+            self.model.initialize(self._time, self._r[self._i0:self._o0])
+            self._refresh_outputs()
+            self._initialized = True
+        except Exception as exc:
+            self._fail("fmi2ExitInitializationMode", exc)
+
+    def do_step(self, current_time, step_size):
+        if not self._initialized:
+            self._fail("fmi2DoStep", SimulationError("called before initialisation"))
+        try:
+            u = self._r[self._i0:self._o0]
+            self.model.do_step(current_time, step_size, u)
+            self._time = current_time + step_size
+            y = self.model.outputs(self._time, self.model.extrapolated_inputs(u))
+            self._r[self._o0:self._o1] = y
+            self._stale = False
+        except Exception as exc:
+            self._fail("fmi2DoStep", exc)
+        for value in y:
+            if not math.isfinite(value):
+                self._fail("fmi2DoStep", SimulationError(
+                    f"non-finite output at t={self._time:.6g} s; try a smaller step"))
+        return True
+
+    def reset(self):
+        """fmi2Reset: back to the state after instantiation (parameters keep their values)."""
+        self._initialized = False
+        self.model.reset()
+        self._stale = True
+
+    # ---- FMU state: everything that determines the future, JSON-serialisable ----------------
+    _MEMORY = ("_u_prev", "_u_last_rate", "_h_last")
+
+    def _get_fmu_state(self):
+        m = self.model
+        state = {"r": list(self._r), "time": self._time, "init": self._initialized,
+                 "x": list(m.x)}
+        for name in self._MEMORY:
+            value = getattr(m, name, None)
+            state[name] = list(value) if isinstance(value, (list, tuple)) else value
+        extra = m.extra_state() if hasattr(m, "extra_state") else None
+        if extra is not None:
+            state["extra"] = extra
+        return state
+
+    def _set_fmu_state(self, state):
+        m = self.model
+        self._r = list(state["r"])
+        self._time = state["time"]
+        self._initialized = state["init"]
+        m.x = list(state["x"])
+        for name in self._MEMORY:
+            setattr(m, name, state.get(name))
+        if "extra" in state:
+            m.set_extra_state(state["extra"])
+        self._stale = False
+
+    def _fail(self, call, exc):
+        msg = f"{self.instance_name} ({type(self.model).__name__}) {call}: {exc}"
+        self.log(msg, Fmi2Status.error)
+        raise exc
+
+
+def component_fmu(component_cls):
+    """Class decorator: ``class Road(Fmi2Slave)`` becomes the slave of the Road physics."""
+    import sys
+    # pythonfmu 0.7's loader evaluates the script in a dict it releases after the first
+    # fmi2Instantiate; a second instance then crashes unless something keeps that dict
+    # alive (a class defined in the script does, through its methods' __globals__).
+    script_globals = sys._getframe(1).f_globals
+
+    def wrap(cls):
+        return type(cls.__name__, (ComponentSlave,),
+                    {"COMPONENT": component_cls, "__module__": cls.__module__,
+                     "__doc__": cls.__doc__ or component_cls.__doc__,
+                     "_script_globals": script_globals})
+    return wrap

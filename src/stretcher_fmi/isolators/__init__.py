@@ -1,0 +1,16 @@
+"""Isolator variants between the vehicle floor and the stretcher deck (DESIGN.md section 4).
+
+Every variant has the same ports (``ports.isolator_inputs()`` / ``isolator_outputs()``) and
+the same common parameters (``base.common_params``); only the law along each mount's local z
+axis and its extra parameters differ. Force laws live in ``elements`` (pure functions).
+"""
+from .base import IsolatorBase, STATIC_LOAD
+from .levelling import SelfLevelling
+from .qzs import QuasiZeroStiffness
+from .variants import Damped, SemiActive, TwoStage, WireRope
+
+VARIANTS = {cls.NAME: cls for cls in
+            (WireRope, Damped, TwoStage, SemiActive, QuasiZeroStiffness, SelfLevelling)}
+
+__all__ = ["IsolatorBase", "STATIC_LOAD", "VARIANTS", "WireRope", "Damped", "TwoStage",
+           "SemiActive", "QuasiZeroStiffness", "SelfLevelling"]

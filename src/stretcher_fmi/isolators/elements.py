@@ -1,0 +1,209 @@
+"""Pure force laws of the isolator elements (DESIGN.md section 4), one axis at a time.
+
+Sign convention of every function here: ``d`` is the extension of the element (deck end
+minus floor end, m; compression is negative), ``v`` its rate (m/s), and the returned value is
+the force ON THE DECK end along the same axis (N; the floor gets the opposite). A spring
+therefore returns a negative force for a positive extension.
+
+Plain Python floats only: these run inside the FMUs at every step.
+"""
+from __future__ import annotations
+
+import math
+
+# ---- bushing (ADAMS BUSHING form) ---------------------------------------------------------
+
+
+def bushing_force(d: float, v: float, k: float, c: float) -> float:
+    """Linear bushing, one axis: F = −K·d − C·ḋ."""
+    return -k * d - c * v
+
+
+# ---- softening wire rope spring ------------------------------------------------------------
+
+
+def softening_force(d: float, k: float, d_s: float, ratio: float = 0.0, p: float = 2.0) -> float:
+    """Monotonic softening spring: F = −k·[r·d + (1 − r)·d / (1 + |d/d_s|^p)^(1/p)].
+
+    k is the stiffness at zero deflection, d_s the softening length (m), r the residual
+    stiffness fraction at large deflection (0 ≤ r ≤ 1; r = 1 is linear) and p the sharpness.
+    The tangent stiffness k·[r + (1 − r)(1 + |d/d_s|^p)^(−1/p − 1)] is positive everywhere
+    (see ``softening_stiffness``), so the law is monotonic; with r = 0 the force saturates at
+    k·d_s, the flattening of a wire rope under a growing load.
+    """
+    if ratio >= 1.0:
+        return -k * d
+    q = (abs(d) / d_s) ** p
+    return -k * (ratio * d + (1.0 - ratio) * d / (1.0 + q) ** (1.0 / p))
+
+
+def softening_stiffness(d: float, k: float, d_s: float, ratio: float = 0.0,
+                        p: float = 2.0) -> float:
+    """Tangent stiffness −dF/dd of ``softening_force`` (closed form, > 0)."""
+    if ratio >= 1.0:
+        return k
+    q = (abs(d) / d_s) ** p
+    return k * (ratio + (1.0 - ratio) * (1.0 + q) ** (-1.0 / p - 1.0))
+
+
+# ---- Bouc-Wen hysteresis --------------------------------------------------------------------
+
+
+def bouc_wen_rate(w: float, v: float, A: float, beta: float, gamma: float, n: float) -> float:
+    """ẇ = A·ḋ − β·|ḋ|·|w|^(n−1)·w − γ·ḋ·|w|^n (w in m, β and γ in 1/m^n).
+
+    ẇ is proportional to ḋ, so w is a function of the deflection path alone: the loop is
+    rate-independent. For A > 0 and β + γ > 0, |w| stays below (A/(β + γ))^(1/n).
+    """
+    aw = abs(w)
+    if n == 1.0:
+        return A * v - beta * abs(v) * w - gamma * v * aw
+    return A * v - beta * abs(v) * aw ** (n - 1.0) * w - gamma * v * aw ** n
+
+
+def bouc_wen_force(d: float, w: float, k: float, alpha: float) -> float:
+    """Force on the deck of a Bouc-Wen element: F = −[α·k·d + (1 − α)·k·w]."""
+    return -(alpha * k * d + (1.0 - alpha) * k * w)
+
+
+# ---- hydraulic damper -------------------------------------------------------------------
+
+
+def damper_force(v: float, c_compression: float, c_rebound: float) -> float:
+    """Bilinear viscous damper: F = −c·ḋ, c = c_rebound for ḋ > 0 (extension), else
+    c_compression. Equal coefficients give the linear damper F = −c·ḋ."""
+    return -(c_rebound if v > 0.0 else c_compression) * v
+
+
+# ---- two wire rope springs in combination -----------------------------------------------
+
+ARRANGEMENTS = {
+    1: "parallel, symmetric: spring B joins A after |d| = gap; k = k1, then k1 + k2",
+    2: "parallel, compression only: B joins A after a compression of gap; rebound stays k1",
+    3: "series, symmetric: A bottoms out after its own travel gap; k = k1·k2/(k1 + k2), "
+       "then k2, the kink at |d| = gap·(k1 + k2)/k2",
+    4: "series, compression only: as 3 but A's stop acts in compression only",
+}
+
+
+def two_stage_force(d: float, k1: float, k2: float, gap: float, arrangement: int = 1) -> float:
+    """Force on the deck of two springs A (k1) and B (k2) combined; d from the free position.
+
+    1  parallel, symmetric:        R = k1·d + k2·sgn(d)·max(0, |d| − gap)
+    2  parallel, compression only: R = k1·d + k2·min(0, d + gap)
+    3  series, symmetric:          R = k_s·d for |d| ≤ d_t, sgn(d)·k2·(|d| − gap) beyond,
+                                   k_s = k1·k2/(k1 + k2), d_t = gap·(k1 + k2)/k2
+    4  series, compression only:   as 3 for d < −d_t, R = k_s·d otherwise
+    F = −R. Each law is continuous and its stiffness only rises past the kink.
+    """
+    if arrangement == 1:
+        excess = abs(d) - gap
+        r = k1 * d + (math.copysign(k2 * excess, d) if excess > 0.0 else 0.0)
+    elif arrangement == 2:
+        r = k1 * d + (k2 * (d + gap) if d < -gap else 0.0)
+    else:
+        d_t = gap * (k1 + k2) / k2
+        symmetric = arrangement == 3
+        if d < -d_t:
+            r = k2 * (d + gap)
+        elif symmetric and d > d_t:
+            r = k2 * (d - gap)
+        else:
+            r = k1 * k2 / (k1 + k2) * d
+    return -r
+
+
+# ---- rigid limiter (ADAMS IMPACT) ---------------------------------------------------------
+
+
+def adams_step(x: float, x0: float, h0: float, x1: float, h1: float) -> float:
+    """ADAMS STEP: h0 + (h1 − h0)·Δ²·(3 − 2Δ), Δ = (x − x0)/(x1 − x0) clamped to [0, 1]."""
+    if x <= x0:
+        return h0
+    if x >= x1:
+        return h1
+    delta = (x - x0) / (x1 - x0)
+    return h0 + (h1 - h0) * delta * delta * (3.0 - 2.0 * delta)
+
+
+def impact_force(x: float, xdot: float, x1: float, k: float, e: float, cmax: float,
+                 d: float) -> float:
+    """ADAMS IMPACT: F = max(0, k·(x1 − x)^e − STEP(x, x1 − d, cmax, x1, 0)·ẋ) for x < x1,
+    else 0. x is the distance that closes on contact, x1 the trigger distance; F ≥ 0
+    pushes the bodies apart."""
+    if x >= x1:
+        return 0.0
+    f = k * (x1 - x) ** e - adams_step(x, x1 - d, cmax, x1, 0.0) * xdot
+    return f if f > 0.0 else 0.0
+
+
+def limiter_force(dz: float, vz: float, clearance: float, k: float, e: float, cmax: float,
+                  d: float) -> float:
+    """Two-sided rigid stop on the deviation dz from the static position (force on deck).
+
+    Compression stop at dz = −clearance: IMPACT(x = dz, ẋ = vz, x1 = −clearance) pushes the
+    deck up. Rebound stop at dz = +clearance: the mirror image, IMPACT(−dz, −vz, −clearance)
+    pulls it down.
+    """
+    if dz < -clearance:
+        return impact_force(dz, vz, -clearance, k, e, cmax, d)
+    if dz > clearance:
+        return -impact_force(-dz, -vz, -clearance, k, e, cmax, d)
+    return 0.0
+
+
+# ---- semi-active skyhook damper --------------------------------------------------------
+
+
+def skyhook_force(v_rel: float, v_abs: float, c_sky: float, c_min: float,
+                  c_max: float) -> float:
+    """Continuous skyhook: the damper aims at F = −c_sky·v_abs (deck absolute velocity) but
+    can only dissipate, F = −c·v_rel with c = clip(c_sky·v_abs/v_rel, c_min, c_max); so
+    c_min·|v_rel| ≤ |F| ≤ c_max·|v_rel| and F·v_rel ≤ 0 always."""
+    if v_rel == 0.0:
+        return 0.0
+    c = c_sky * v_abs / v_rel
+    if c < c_min:
+        c = c_min
+    elif c > c_max:
+        c = c_max
+    return -c * v_rel
+
+
+# ---- quasi-zero-stiffness mechanism -------------------------------------------------------
+
+
+def qzs_force(d: float, k_v: float, k_h: float, a: float, L0: float) -> float:
+    """Vertical spring k_v in parallel with two horizontal springs k_h (free length L0,
+    anchored at ±a, so pre-compressed when a < L0), d from the horizontal position:
+    F = −[k_v·d + 2·k_h·d·(1 − L0/√(a² + d²))] (without the load-carrying preload)."""
+    return -(k_v * d + 2.0 * k_h * d * (1.0 - L0 / math.sqrt(a * a + d * d)))
+
+
+def qzs_stiffness(d: float, k_v: float, k_h: float, a: float, L0: float) -> float:
+    """Tangent stiffness −dF/dd = k_v + 2·k_h·(1 − L0·a²/(a² + d²)^(3/2)); its minimum is at
+    d = 0, k_v − 2·k_h·(L0/a − 1), and it rises with |d|."""
+    return k_v + 2.0 * k_h * (1.0 - L0 * a * a / (a * a + d * d) ** 1.5)
+
+
+def qzs_horizontal_stiffness(k_v: float, factor: float, a: float, L0: float) -> float:
+    """k_h that makes the stiffness at d = 0 equal factor·k_v: k_h = k_v(1 − f)/(2(L0/a − 1))."""
+    return k_v * (1.0 - factor) / (2.0 * (L0 / a - 1.0))
+
+
+# ---- self-levelling actuator ----------------------------------------------------------
+
+
+def levelling_rate(height_error: float, s: float, tau: float, rate_limit: float,
+                   stroke: float) -> float:
+    """ṡ = clip(−e/τ, ±rate_limit), held at 0 when s sits at an end of [0, stroke] and
+    would move further out. e is the deck height error (m, up positive), s the actuator
+    extension that raises the spring's base point."""
+    r = -height_error / tau
+    if r > rate_limit:
+        r = rate_limit
+    elif r < -rate_limit:
+        r = -rate_limit
+    if (r > 0.0 and s >= stroke) or (r < 0.0 and s <= 0.0):
+        return 0.0
+    return r

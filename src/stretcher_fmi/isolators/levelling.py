@@ -1,0 +1,139 @@
+"""SelfLevelling isolator (issue 9, item 2; Leyshon & Stammers 1986 style ride height).
+
+Per mount, along local z: a soft linear spring kz and damper cz in parallel, standing on a
+slow actuator whose extension s raises the spring's base point. With l the deck height
+deviation from its set height (local z extension of the mount from the levelled state):
+
+    force on deck   f_z = kz·(s − D) − cz·(l̇ − ṡ),  D = l (the set height is D = 0)
+    actuator        ṡ = clip(−l/τ, ±level_rate), held when s is at 0 or level_stroke
+
+At rest the actuator sits at s0 = W_z/kz (W_z the mount's static load along local z), so
+the deck is at its set height and the reported static deflection ``defl{i}_z`` is 0 whatever
+the load; setup() refuses loads needing s0 outside [0, level_stroke]. The state
+``level{i}_s`` is s − s0 (0 at the start). For a quasi-static spring the height error decays
+as e^(−t/τ) after a load step (the coupled mass-spring-actuator cubic
+m·λ³ + cz·λ² + (kz + cz/τ)·λ + kz/τ = 0 has its slow root near −1/(τ + cz/kz)).
+``level_frozen`` = 1 holds the actuator (passive soft spring, for comparison).
+Local x and y: wire rope springs as in every variant.
+
+Assumed defaults: kz = 2737 N/m (the thesis's soft optimum, 103 mm of pre-compression taken up
+by the actuator), cz = 300 N s/m (ζ ≈ 0.5 under 28.75 kg), τ = 10 s, 5 mm/s, 150 mm stroke.
+"""
+from __future__ import annotations
+
+from ..component import Param, State
+from .base import N, IsolatorBase, common_params
+
+
+class SelfLevelling(IsolatorBase):
+    """Soft spring + damper on a slow height-restoring actuator (module doc)."""
+
+    NAME = "SelfLevelling"
+    DESCRIPTION = "soft spring and damper on a slow levelling actuator (ride height control)"
+    PARAMETERS = common_params(kz=2737.0, cz=300.0) + (
+        Param("level_tau", 10.0, "s", 0.1, 1e4, "levelling time constant τ"),
+        Param("level_rate", 0.005, "m/s", 1e-6, 1.0, "actuator rate limit"),
+        Param("level_stroke", 0.15, "m", 1e-3, 1.0, "actuator stroke, s in [0, stroke]"),
+        Param("level_frozen", 0, "", 0, 1, "1: actuator held at its static position",
+              "boolean"),
+    )
+    STATES = tuple(State(f"level{i}_s", "m",
+                         f"levelling actuator extension of mount {i} minus its static value")
+                   for i in range(1, N + 1))
+
+    def _z_setup(self):
+        p = self.p
+        self._s0 = [0.0] * N
+        self._lv = (p["kz"], p["cz"], 1.0 / p["level_tau"], p["level_rate"],
+                    p["level_stroke"], bool(p["level_frozen"]))
+        if p["kz"] <= 0.0:
+            self._problem("kz", "must be > 0 for the self-levelling spring")
+
+    def _z_static(self, j, tz):
+        kz, stroke = self.p["kz"], self.p["level_stroke"]
+        s0 = tz / kz if kz > 0.0 else 0.0
+        if not 0.0 <= s0 <= stroke:
+            self._problem("level_stroke", f"= {stroke:g} m cannot hold mount {j + 1}: its load "
+                                          f"{tz:g} N needs an actuator extension {s0:g} m")
+        self._s0[j] = s0
+        return 0.0, 0.0
+
+    def _active_states(self):
+        return not self.p["level_frozen"]
+
+    def _rate(self, j, lz, xj):
+        kz, cz, itau, rate, stroke, frozen = self._lv
+        if frozen:
+            return 0.0
+        r = -lz * itau
+        if r > rate:
+            r = rate
+        elif r < -rate:
+            r = -rate
+        s = self._s0[j] + xj
+        if (r > 0.0 and s >= stroke) or (r < 0.0 and s <= 0.0):
+            return 0.0
+        return r
+
+    def _fz(self, j, m, lz, wz, x, u):
+        kz, cz = self._lv[0], self._lv[1]
+        xj = x[j]
+        return -kz * (lz - xj) - cz * (wz - self._rate(j, lz, xj))
+
+    def derivatives(self, t, x, u):
+        dxdt = [0.0] * N
+        for m in self._mounts:
+            j, bi, ti = m[0], m[1], m[2]
+            dz = u[ti + 2] - u[bi + 2]
+            if m[4]:
+                lz = dz
+            else:
+                lz = m[7] * (u[ti] - u[bi]) + m[10] * (u[ti + 1] - u[bi + 1]) + m[13] * dz
+            dxdt[j] = self._rate(j, lz, x[j])
+        return dxdt
+
+    # ---- stepping with stroke bookkeeping ------------------------------------------
+    def reset(self):
+        super().reset()
+        self._start_usage()
+
+    def initialize(self, t0, u):
+        super().initialize(t0, u)
+        self._start_usage()
+
+    def _start_usage(self):
+        self._usage = [[s, s, 0.0] for s in self._s0]  # s_min, s_max, time rate-limited
+        self._time = 0.0
+
+    def do_step(self, t, h, u):
+        x_old = self.x
+        super().do_step(t, h, u)
+        stroke, rate = self._lv[4], self._lv[3]
+        x = self.x
+        for j, m in enumerate(self._usage):
+            s = self._s0[j] + x[j]
+            if s > stroke:  # RK4 may overshoot an end stop by O(rate·h): clamp
+                s = stroke
+            elif s < 0.0:
+                s = 0.0
+            x[j] = s - self._s0[j]
+            m[0], m[1] = min(m[0], s), max(m[1], s)
+            if h > 0.0 and abs(x[j] - x_old[j]) >= rate * h * (1.0 - 1e-9):
+                m[2] += h  # moved at the rate limit throughout the step
+        self._time += h
+
+    def stroke_total(self, x=None) -> list[float]:
+        """Actuator extension s = s0 + state per mount (m), for the given or current states."""
+        x = self.x if x is None else x
+        return [s0 + xi for s0, xi in zip(self._s0, x)]
+
+    def levelling_report(self) -> list[dict]:
+        """Per mount: static extension s0, range of s seen in do_step, the stroke fraction
+        used (max s / level_stroke) and the fraction of time spent at the rate limit."""
+        stroke = self._lv[4]
+        rep = []
+        for j, (lo, hi, t_lim) in enumerate(self._usage):
+            rep.append({"mount": j + 1, "s0": self._s0[j], "s_min": lo, "s_max": hi,
+                        "stroke_used": hi / stroke,
+                        "rate_limited": t_lim / self._time if self._time > 0 else 0.0})
+        return rep

@@ -1,0 +1,279 @@
+"""Passive and semi-active isolator variants: WireRope, Damped, TwoStage, SemiActive.
+
+All share the ports, mount frames, static equilibrium and limiter of ``base.IsolatorBase``;
+they differ in the law along each mount's local z axis (local x and y are wire rope springs
+kx/ky, cx/cy everywhere). Defaults are per mount:
+
+- WireRope (assumed, no thesis value): kz = 30 kN/m, kx = ky = 20 kN/m, light damping
+  (cz = 150, cx = cy = 100 N s/m, ζ ≈ 0.05–0.08 under 28.75 kg), softening on (r = 0.5,
+  d_s = 30 mm), Bouc-Wen off.
+- Damped: the thesis optimum, K = 2737 N/m, C = 2605 N s/m, read as per-mount values (the
+  abstract names "the wire rope spring's vertical stiffness" and "the damper's coefficient",
+  not totals). Under 28.75 kg per mount that is ζ ≈ 4.6 (heavily over-damped) and 103 mm sag.
+- TwoStage: k1 = 11545.6 N/m, k2 = 30101.4 N/m (Chinese abstract; the English one prints
+  30141.4), gap 30 mm from the free position (assumed), damper cz = 2605 N s/m carried over
+  (the abstract groups the two-stage scheme with the damped ones).
+- SemiActive (assumed): a k1 = 11545.6 N/m rope with a skyhook damper 100–3000 N s/m.
+"""
+from __future__ import annotations
+
+from math import sqrt
+
+from ..component import Param, State
+from .base import N, IsolatorBase, common_params, solve_decreasing
+from .elements import (bouc_wen_rate, damper_force, limiter_force, skyhook_force,
+                       two_stage_force)
+
+
+class _RopeZ(IsolatorBase):
+    """Local z is a wire rope backbone (kz, softening) with viscous cz."""
+
+    def _z_setup(self):
+        self._zD = [0.0] * N
+        self._zg = [0.0] * N
+        ka, kb = self._kab["z"]
+        self._gz = self._bb_fn(ka, kb)
+
+    def _z_static(self, j, tz):
+        ka, kb = self._kab["z"]
+        D = solve_decreasing(self._gz, tz, abs(tz) / max(ka + kb, 1e-12))
+        if D is None:
+            self._problem("kz", f"gives no static deflection of mount {j + 1} under {tz:g} N "
+                                f"(softening saturates below the load?)")
+            D = 0.0
+        self._zD[j], self._zg[j] = D, self._gz(D)
+        return D, 0.0
+
+    def _spring_z(self, j, lz):
+        return self._gz(self._zD[j] + lz) - self._zg[j]
+
+
+class WireRope(_RopeZ):
+    """3-axis wire rope bushing per mount: softening backbone, viscous damping and optional
+    Bouc-Wen hysteresis acting on the deviation from static (all three local axes):
+    f_j = α·[S_j(D_s + l) − S_j(D_s)] − (1 − α)·k_j·w_j − c_j·l̇_j, where S_j is the backbone
+    (force on deck), ẇ_j by ``elements.bouc_wen_rate`` on l̇_j. α = 1 when Bouc-Wen is off."""
+
+    NAME = "WireRope"
+    DESCRIPTION = "wire rope isolator: softening 3-axis bushing, optional Bouc-Wen hysteresis"
+    PARAMETERS = common_params(soft_ratio=0.5) + (
+        Param("bw_enabled", 0, "", 0, 1, "1: Bouc-Wen hysteresis on", "boolean"),
+        Param("bw_alpha", 0.5, "", 0.0, 1.0, "elastic fraction α of the Bouc-Wen element"),
+        Param("bw_A", 1.0, "", 0.0, 10.0, "Bouc-Wen A"),
+        Param("bw_beta", 250.0, "1/m^n", 0.0, 1e7, "Bouc-Wen β"),
+        Param("bw_gamma", 250.0, "1/m^n", -1e7, 1e7, "Bouc-Wen γ (β + γ > 0)"),
+        Param("bw_n", 1.0, "", 1.0, 10.0, "Bouc-Wen exponent n"),
+    )
+    STATES = tuple(State(f"bw{i}_{a}", "m", f"Bouc-Wen variable of mount {i}, local {a}")
+                   for i in range(1, N + 1) for a in "xyz")
+
+    def setup(self):
+        super().setup()
+        p = self.p
+        self._bw = bool(p["bw_enabled"])
+        al = p["bw_alpha"] if self._bw else 1.0
+        self._al = al
+        self._hk = tuple((1.0 - al) * p[f"k{a}"] for a in "xyz")
+        self._bwp = (p["bw_A"], p["bw_beta"], p["bw_gamma"], p["bw_n"])
+        self._wm = [m + (self._zg[m[0]],) for m in self._mounts]
+        p2 = self._soft and p["soft_p"] == 2.0
+        self._wc = (self._soft, p2, self._ids, self._ids ** 2, self._sp, self._sip,
+                    *self._kab["x"], *self._kab["y"], *self._kab["z"],
+                    p["cx"], p["cy"], p["cz"], self._bw, al, *self._hk,
+                    self._lim, self._lim[0] if self._lim else 0.0)
+        if self._bw and p["bw_A"] > 0.0 and p["bw_beta"] + p["bw_gamma"] <= 0.0:
+            self._problem("bw_gamma", "must satisfy bw_beta + bw_gamma > 0 (bounded hysteresis)")
+
+    def _active_states(self):
+        return bool(self.p["bw_enabled"])
+
+    def _fz(self, j, m, lz, wz, x, u):  # used only through the generic map (not here)
+        return self._spring_z(j, lz) - self.p["cz"] * wz  # pragma: no cover
+
+    def output_map(self, t, x, u):
+        """Unrolled over the three axes, constants precomputed (DESIGN.md section 6)."""
+        (soft, p2, ids, ids2, p, ip, kax, kbx, kay, kby, kaz, kbz, cx, cy, cz,
+         bw, al, hx, hy, hz, lim, clr) = self._wc
+        fo, do, co = [], [], [0.0] * N
+        for (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+             Dsx, Dsy, Dsz, gsx, gsy, sgx, sgy, sgz, gsz) in self._wm:
+            dx = u[ti] - u[bi]
+            dy = u[ti + 1] - u[bi + 1]
+            dz = u[ti + 2] - u[bi + 2]
+            vz = u[ti + 5] - u[bi + 5]
+            if ident:
+                lx, ly, lz = dx, dy, dz
+                wx = u[ti + 3] - u[bi + 3]
+                wy = u[ti + 4] - u[bi + 4]
+                wz = vz
+            else:
+                vx = u[ti + 3] - u[bi + 3]
+                vy = u[ti + 4] - u[bi + 4]
+                lx = r00 * dx + r10 * dy + r20 * dz
+                ly = r01 * dx + r11 * dy + r21 * dz
+                lz = r02 * dx + r12 * dy + r22 * dz
+                wx = r00 * vx + r10 * vy + r20 * vz
+                wy = r01 * vx + r11 * vy + r21 * vz
+                wz = r02 * vx + r12 * vy + r22 * vz
+            if p2:  # p = 2: one square root instead of two powers
+                Dx, Dy, Dz = Dsx + lx, Dsy + ly, Dsz + lz
+                ex = -(kax * Dx + kbx * Dx / sqrt(1.0 + Dx * Dx * ids2)) - gsx
+                ey = -(kay * Dy + kby * Dy / sqrt(1.0 + Dy * Dy * ids2)) - gsy
+                ez = -(kaz * Dz + kbz * Dz / sqrt(1.0 + Dz * Dz * ids2)) - gsz
+            elif soft:
+                Dx, Dy, Dz = Dsx + lx, Dsy + ly, Dsz + lz
+                ex = -(kax * Dx + kbx * Dx / (1.0 + (abs(Dx) * ids) ** p) ** ip) - gsx
+                ey = -(kay * Dy + kby * Dy / (1.0 + (abs(Dy) * ids) ** p) ** ip) - gsy
+                ez = -(kaz * Dz + kbz * Dz / (1.0 + (abs(Dz) * ids) ** p) ** ip) - gsz
+            else:
+                ex, ey, ez = 0.0 - kax * lx, 0.0 - kay * ly, 0.0 - kaz * lz
+            if bw:
+                k3 = 3 * j
+                ex = al * ex - hx * x[k3]
+                ey = al * ey - hy * x[k3 + 1]
+                ez = al * ez - hz * x[k3 + 2]
+            ex -= cx * wx
+            ey -= cy * wy
+            ez -= cz * wz
+            if ident:
+                fo += (ex, ey, ez + W)
+            else:
+                fo += (r00 * ex + r01 * ey + r02 * ez, r10 * ex + r11 * ey + r12 * ez,
+                       r20 * ex + r21 * ey + r22 * ez + W)
+            if lim is not None and (dz > clr or dz < -clr):
+                fo[-1] += limiter_force(dz, vz, *lim)
+                co[j] = 1.0
+            do += (sgx + dx, sgy + dy, sgz + dz)
+        if self._idle:
+            return self._with_idle(fo, do, co, u)
+        return fo + do + co
+
+    def derivatives(self, t, x, u):
+        """ẇ = A·l̇ − β·|l̇|·|w|^(n−1)·w − γ·l̇·|w|^n per local axis (elements.bouc_wen_rate)."""
+        dxdt = [0.0] * (3 * N)
+        if not self._bw:
+            return dxdt
+        A, beta, gamma, n = self._bwp
+        for (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+             *_rest) in self._mounts:
+            vx = u[ti + 3] - u[bi + 3]
+            vy = u[ti + 4] - u[bi + 4]
+            vz = u[ti + 5] - u[bi + 5]
+            if not ident:
+                vx, vy, vz = (r00 * vx + r10 * vy + r20 * vz, r01 * vx + r11 * vy + r21 * vz,
+                              r02 * vx + r12 * vy + r22 * vz)
+            k3 = 3 * j
+            wx, wy, wz = x[k3], x[k3 + 1], x[k3 + 2]
+            if n == 1.0:
+                dxdt[k3] = A * vx - beta * abs(vx) * wx - gamma * vx * abs(wx)
+                dxdt[k3 + 1] = A * vy - beta * abs(vy) * wy - gamma * vy * abs(wy)
+                dxdt[k3 + 2] = A * vz - beta * abs(vz) * wz - gamma * vz * abs(wz)
+            else:
+                dxdt[k3] = bouc_wen_rate(wx, vx, A, beta, gamma, n)
+                dxdt[k3 + 1] = bouc_wen_rate(wy, vy, A, beta, gamma, n)
+                dxdt[k3 + 2] = bouc_wen_rate(wz, vz, A, beta, gamma, n)
+        return dxdt
+
+
+class Damped(_RopeZ):
+    """Soft wire rope spring in parallel with a hydraulic damper along local z:
+    f_z = S(D_s + l) − S(D_s) − c·l̇, c = cz in compression (l̇ < 0) and rebound_factor·cz
+    in rebound (rebound_factor = 1: linear damper)."""
+
+    NAME = "Damped"
+    DESCRIPTION = "soft wire rope spring with a linear or bilinear hydraulic damper"
+    PARAMETERS = common_params(kz=2737.0, cz=2605.0) + (
+        Param("rebound_factor", 1.0, "", 0.1, 10.0,
+              "damper coefficient in rebound / in compression (1 = linear damper)"),
+    )
+
+    def _z_setup(self):
+        super()._z_setup()
+        self._cc = self.p["cz"]
+        self._cr = self.p["cz"] * self.p["rebound_factor"]
+
+    def _fz(self, j, m, lz, wz, x, u):
+        return self._gz(self._zD[j] + lz) - self._zg[j] + damper_force(wz, self._cc, self._cr)
+
+
+class TwoStage(IsolatorBase):
+    """Two wire rope springs A (kz = k1) and B (k2) combined per ``arrangement`` (the four
+    laws of ``elements.two_stage_force``, deflection counted from the free position) plus
+    viscous cz along local z. The softening parameters act on local x and y only."""
+
+    NAME = "TwoStage"
+    DESCRIPTION = "two-stage wire rope spring (four series/parallel arrangements) with damper"
+    PARAMETERS = common_params(kz=11545.6, cz=2605.0) + (
+        Param("k2", 30101.4, "N/m", 0.0, 1e8, "stiffness of the second spring B"),
+        Param("gap", 0.03, "m", 0.0, 1.0,
+              "travel from the free position before the second stage engages"),
+        Param("arrangement", 1, "", 1, 4,
+              "1 parallel symmetric, 2 parallel compression-only, 3 series symmetric, "
+              "4 series compression-only", "integer"),
+    )
+
+    def _z_setup(self):
+        p = self.p
+        self._ts = (p["kz"], p["k2"], p["gap"], p["arrangement"])
+        self._zD = [0.0] * N
+        self._zg = [0.0] * N
+        if p["arrangement"] >= 3 and p["k2"] <= 0.0:
+            self._problem("k2", "must be > 0 in a series arrangement (3 or 4)")
+            self._ts = (p["kz"], 1.0, p["gap"], p["arrangement"])
+
+    def _z_static(self, j, tz):
+        k1, k2, gap, arr = self._ts
+        g = lambda D: two_stage_force(D, k1, k2, gap, arr)  # noqa: E731
+        D = solve_decreasing(g, tz, abs(tz) / max(k1, 1e-12))
+        if D is None:
+            self._problem("kz", f"gives no static deflection of mount {j + 1} under {tz:g} N")
+            D = 0.0
+        self._zD[j], self._zg[j] = D, g(D)
+        return D, 0.0
+
+    def _fz(self, j, m, lz, wz, x, u):
+        k1, k2, gap, arr = self._ts
+        return (two_stage_force(self._zD[j] + lz, k1, k2, gap, arr) - self._zg[j]
+                - self.p["cz"] * wz)
+
+    def stage_stiffness(self) -> tuple[float, float, float]:
+        """(stage-one stiffness, stage-two stiffness, |deflection| of the kink), closed form."""
+        k1, k2, gap, arr = self._ts
+        if arr <= 2:
+            return k1, k1 + k2, gap
+        return k1 * k2 / (k1 + k2), k2, gap * (k1 + k2) / k2
+
+
+class SemiActive(_RopeZ):
+    """Wire rope spring (kz, cz) with a skyhook semi-active damper along local z:
+    f_z = S(D_s + l) − S(D_s) − cz·l̇ + skyhook(l̇, v_deck), the damper coefficient chosen
+    from the deck's absolute velocity and bounded to [c_min, c_max] (elements.skyhook_force).
+    """
+
+    NAME = "SemiActive"
+    DESCRIPTION = "wire rope spring with a skyhook damper bounded in [c_min, c_max]"
+    PARAMETERS = common_params(kz=11545.6, cz=50.0) + (
+        Param("c_sky", 2000.0, "N.s/m", 0.0, 1e6, "skyhook gain: target force -c_sky*v_deck"),
+        Param("c_min", 100.0, "N.s/m", 0.0, 1e6, "smallest damper coefficient"),
+        Param("c_max", 3000.0, "N.s/m", 0.0, 1e6, "largest damper coefficient"),
+    )
+
+    def _z_setup(self):
+        super()._z_setup()
+        p = self.p
+        self._sky = (p["c_sky"], p["c_min"], p["c_max"])
+        if p["c_min"] > p["c_max"]:
+            self._problem("c_min", f"= {p['c_min']:g} exceeds c_max = {p['c_max']:g}")
+
+    def _fz(self, j, m, lz, wz, x, u):
+        ti = m[2]
+        if m[4]:
+            va = u[ti + 5]
+        else:
+            va = m[7] * u[ti + 3] + m[10] * u[ti + 4] + m[13] * u[ti + 5]
+        c_sky, c_min, c_max = self._sky
+        return (self._gz(self._zD[j] + lz) - self._zg[j] - self.p["cz"] * wz
+                + skyhook_force(wz, va, c_sky, c_min, c_max))
+
+
+__all__ = ["WireRope", "Damped", "TwoStage", "SemiActive"]

@@ -1,0 +1,116 @@
+"""Mount layout geometry and the linear-stepping helper shared by Vehicle, Occupant and Rig.
+
+Kinematics convention (the one used by every module of the package, small angles,
+right-hand rule): roll φ about x, pitch θ about y (positive pitch = nose down). A point at
+(rx, ry, rz) from a body's reference point moves by
+
+    dx = x_b + θ·rz,    dy = y_b − φ·rz,    dz = z_b + φ·ry − θ·rx.
+
+By virtual work the same point carries a force (Fx, Fy, Fz) into the body's generalised
+forces as: heave Fz, roll Mx = ry·Fz − rz·Fy, pitch My = rz·Fx − rx·Fz (that is r × F).
+
+numpy + stdlib only: this module runs inside FMUs.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .component import LinearStepper
+from .errors import InputError
+
+DEFAULT_MOUNTS = ((0.95, 0.275), (0.95, -0.275), (-0.95, 0.275), (-0.95, -0.275))
+
+
+def static_mount_loads(mount_dx, mount_dy, total_mass, cg_dx=0.0, cg_dy=0.0, g=9.81):
+    """Vertical load (N, upward on the supported body) each mount carries at rest.
+
+    Solves  Σ L_i = W,  Σ dy_i·L_i = W·cg_dy,  Σ dx_i·L_i = W·cg_dx  (W = total_mass·g;
+    heave, roll and pitch balance about the layout origin) with the minimum-norm solution.
+    The minimum-norm solution lies in the row space of the balance equations, i.e. it has
+    the form L_i = k·(z + φ·dy_i − θ·dx_i): the loads of a rigid deck on equal-stiffness
+    mounts. With three non-collinear mounts it is the unique statically determinate answer.
+    """
+    dx = np.asarray(mount_dx, float).ravel()
+    dy = np.asarray(mount_dy, float).ravel()
+    if dx.shape != dy.shape or dx.size < 3:
+        raise InputError(f"static_mount_loads needs >= 3 mounts with dx and dy each, got "
+                         f"{dx.size} dx and {dy.size} dy")
+    A = np.vstack([np.ones_like(dx), dy, dx])
+    if np.linalg.matrix_rank(A) < 3:
+        raise InputError("static_mount_loads: the mounts are collinear, so roll or pitch "
+                         "cannot be balanced")
+    w = float(total_mass) * float(g)
+    b = np.array([w, w * float(cg_dy), w * float(cg_dx)])
+    loads = A.T @ np.linalg.solve(A @ A.T, b)
+    return [float(v) for v in loads]
+
+
+class LinearSteppingMixin:
+    """Exact step of dx/dt = A x + B u + b for inputs linear over the step, and y = C x + D u + d.
+
+    The component implements ``linear_matrices()`` -> (A, B, b) (numpy) and, for the linear
+    output shortcut, ``_outputs_py(x, u)`` (its plain-Python output map, affine in x and u).
+    With u(τ) = u + (u − u_prev)·τ/h the step is
+        x⁺ = Φ x + (Γ0 + Γ1/h) u − (Γ1/h) u_prev + γ_b,
+    one product of a cached matrix with [x; u; u_prev; 1] (γ_b: Γ0 of b taken as an input
+    fixed at 1). Passing u_prev = u holds the inputs constant. Matrices are built lazily per
+    step size and cached (a master may use a few sizes, e.g. a shorter last step).
+    """
+
+    _LIN_CACHE_SIZE = 8
+
+    def _lin_invalidate(self) -> None:
+        self._lin_cache = {}
+        self._lin_abc = None
+        self._lin_out = None
+
+    def _lin_matrix(self, h: float):
+        cache = getattr(self, "_lin_cache", None)
+        if cache is None:
+            self._lin_invalidate()
+            cache = self._lin_cache
+        W = cache.get(h)
+        if W is None:
+            if self._lin_abc is None:
+                self._lin_abc = self.linear_matrices()
+            A, B, b = self._lin_abc
+            st = LinearStepper(A, np.hstack([B, np.reshape(b, (-1, 1))]), h)
+            g1 = st.gamma1[:, :-1] / h
+            W = np.hstack([st.phi, st.gamma0[:, :-1] + g1, -g1, st.gamma0[:, -1:]])
+            if len(cache) >= self._LIN_CACHE_SIZE:
+                cache.pop(next(iter(cache)))
+            cache[h] = W
+        return W
+
+    def _linear_step(self, h: float, x, u, u_prev) -> list:
+        """x(t+h) as plain floats, inputs linear from u (at t) with slope (u − u_prev)/h."""
+        return self._lin_matrix(h).dot(np.array([*x, *u, *u_prev, 1.0])).tolist()
+
+    def _linear_outputs(self, x, u) -> list:
+        """The output map through its cached matrix [C D d] (valid while it is affine)."""
+        Wo = self._lin_out
+        if Wo is None:
+            Wo = self._lin_out = probe_affine(self._outputs_py, len(x), len(u), stack=True)
+        return Wo.dot(np.array([*x, *u, 1.0])).tolist()
+
+
+def probe_affine(f, n, m, stack=False):
+    """(A, B, b) of an affine f(x, u) -> list, exact column by column (f(e_j) − f(0)).
+
+    With stack=True returns the single matrix [A B b].
+    """
+    zx, zu = [0.0] * n, [0.0] * m
+    f0 = np.array(f(zx, zu), float)
+    A = np.empty((len(f0), n))
+    B = np.empty((len(f0), m))
+    for j in range(n):
+        e = list(zx)
+        e[j] = 1.0
+        A[:, j] = np.array(f(e, zu), float) - f0
+    for k in range(m):
+        e = list(zu)
+        e[k] = 1.0
+        B[:, k] = np.array(f(zx, e), float) - f0
+    if stack:
+        return np.hstack([A, B, f0[:, None]])
+    return A, B, f0

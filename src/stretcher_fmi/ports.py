@@ -1,0 +1,43 @@
+"""Port names of the component contract (DESIGN.md section 3), generated in one place.
+
+Axes: x forward, y left, z up. Mount index i = 1..N_MOUNTS. Positions are displacements from
+the static equilibrium configuration; velocities and accelerations are absolute.
+"""
+from __future__ import annotations
+
+N_MOUNTS = 4
+AXES = ("x", "y", "z")
+WHEELS = ("fl", "fr", "rl", "rr")
+
+
+def road_outputs() -> list[str]:
+    return [f"wheel_{w}_z" for w in WHEELS] + [f"wheel_{w}_vz" for w in WHEELS]
+
+
+def mount_motion(prefix: str, n: int = N_MOUNTS, accel: bool = False) -> list[str]:
+    """e.g. mount1_x, mount1_y, mount1_z, mount1_vx, ... per mount, in mount order."""
+    names = []
+    for i in range(1, n + 1):
+        names += [f"{prefix}{i}_{a}" for a in AXES]
+        names += [f"{prefix}{i}_v{a}" for a in AXES]
+        if accel:
+            names += [f"{prefix}{i}_a{a}" for a in AXES]
+    return names
+
+
+def mount_forces(prefix: str = "force", n: int = N_MOUNTS, style: str = "isolator") -> list[str]:
+    """Isolator style force1_x..; vehicle style mount1_fx.."""
+    if style == "vehicle":
+        return [f"mount{i}_f{a}" for i in range(1, n + 1) for a in AXES]
+    return [f"{prefix}{i}_{a}" for i in range(1, n + 1) for a in AXES]
+
+
+def isolator_inputs(n: int = N_MOUNTS) -> list[str]:
+    return mount_motion("base", n) + mount_motion("top", n)
+
+
+def isolator_outputs(n: int = N_MOUNTS) -> list[str]:
+    names = mount_forces("force", n)
+    names += [f"defl{i}_{a}" for i in range(1, n + 1) for a in AXES]
+    names += [f"limiter{i}_contact" for i in range(1, n + 1)]
+    return names
