@@ -266,3 +266,15 @@ def test_softening_law_is_monotonic_and_saturates():
         assert _slope(lambda x: el.softening_force(x, k, ds, 0.0), d) == pytest.approx(
             el.softening_stiffness(d, k, ds, 0.0), rel=1e-5)
     assert -el.softening_force(10.0, k, ds, 0.0) == pytest.approx(k * ds, rel=1e-5)
+
+
+def test_linear_axes_are_adams_bushings():
+    c = Damped(kx=1500.0, cx=40.0, ky=900.0, cy=25.0, rebound_factor=1.0)
+    u = [0.0] * 48
+    u[NI:NI + 6] = [0.004, -0.003, 0.002, 0.1, 0.2, -0.05]
+    u[0:6] = [0.001, 0.001, -0.001, 0.02, -0.1, 0.05]  # the floor end moves too
+    out = c.output_map(0.0, [], u)
+    assert out[0] == pytest.approx(el.bushing_force(0.003, 0.08, 1500.0, 40.0), rel=1e-12)
+    assert out[1] == pytest.approx(el.bushing_force(-0.004, 0.3, 900.0, 25.0), rel=1e-12)
+    assert out[2] - STATIC_LOAD == pytest.approx(el.bushing_force(0.003, -0.1, 2737.0, 2605.0))
+    assert out[12:15] == pytest.approx([0.003, -0.004, 0.003 - STATIC_LOAD / 2737.0])

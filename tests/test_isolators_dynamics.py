@@ -15,7 +15,7 @@ NI = 24
 G = 9.81
 
 
-def mass_on_mount1(c, m, W_static, t_end, h, z0=0.0):
+def mass_on_mount1(c, m, t_end, h, z0=0.0):
     """Monolithic RK4 of a mass m (weight m·g) on mount 1, the floor at rest: the isolator's
     own derivatives() and output_map(). Returns times, deck z and states."""
     def f(y):
@@ -42,7 +42,7 @@ def mass_on_mount1(c, m, W_static, t_end, h, z0=0.0):
 def test_natural_frequency_of_linear_rope_and_mass():
     k, m = 30000.0, STATIC_LOAD / G
     c = WireRope(soft_ratio=1.0, cz=0.0, limiter_enabled=0)
-    t, z, _ = mass_on_mount1(c, m, STATIC_LOAD, 2.0, 1e-4, z0=0.004)
+    t, z, _ = mass_on_mount1(c, m, 2.0, 1e-4, z0=0.004)
     up = np.where((z[:-1] < 0) & (z[1:] >= 0))[0]
     tc = t[up] - z[up] * (t[up + 1] - t[up]) / (z[up + 1] - z[up])
     period = np.mean(np.diff(tc))
@@ -96,7 +96,8 @@ def test_bouc_wen_variable_stays_bounded():
     for k in range(10000):  # 1 s of 2 Hz, 40 mm amplitude: far into saturation
         t = k * h
         u = [0.0] * 48
-        u[NI + 2], u[NI + 5] = 0.04 * math.sin(4 * math.pi * t), 0.16 * math.pi * math.cos(4 * math.pi * t)
+        u[NI + 2] = 0.04 * math.sin(4 * math.pi * t)
+        u[NI + 5] = 0.16 * math.pi * math.cos(4 * math.pi * t)
         c.do_step(t, h, u)
         seen = max(seen, max(abs(w) for w in c.x))
     assert 0.99 * wmax < seen <= wmax * (1 + 1e-9)
@@ -180,9 +181,9 @@ def test_qzs_stable_over_the_stated_patient_range():
 
 def test_self_levelling_returns_within_five_time_constants():
     tau, k, c_d = 4.0, 2737.0, 300.0
-    m0, m1 = STATIC_LOAD / G, STATIC_LOAD / G + 5.0  # 20 kg heavier patient on 4 mounts
+    m1 = STATIC_LOAD / G + 5.0  # the isolator is set for STATIC_LOAD; 20 kg more on 4 mounts
     sl = SelfLevelling(level_tau=tau, level_rate=1.0)
-    t, z, xs = mass_on_mount1(sl, m1, STATIC_LOAD, 5 * tau, 2e-3)
+    t, z, xs = mass_on_mount1(sl, m1, 5 * tau, 2e-3)
     sag = 5.0 * G / k
     assert z.min() < -0.8 * sag  # it did sag first
     assert abs(z[-1]) < 0.01 * sag  # back at the set height within 5 τ
@@ -191,7 +192,6 @@ def test_self_levelling_returns_within_five_time_constants():
     lam = max(r.real for r in np.roots([m1, c_d, k + c_d / tau, k / tau]) if abs(r.imag) < 1e-9)
     i2, i4 = np.searchsorted(t, 2 * tau), np.searchsorted(t, 4 * tau)
     assert z[i4] / z[i2] == pytest.approx(math.exp(lam * (t[i4] - t[i2])), rel=0.02)
-    assert m0 > 0
 
 
 def test_self_levelling_static_deflection_is_zero_for_any_load():

@@ -54,7 +54,7 @@ def test_ports_match_contract():
         "deck_ax", "deck_ay", "deck_az", "pelvis_ax", "pelvis_ay", "pelvis_az", "head_az",
         "feet_az", "deck_z", "deck_roll", "deck_pitch"])
     names = [s.name for s in Occupant.STATES]
-    assert not set(names) & set(Occupant.input_names() + Occupant.output_names())
+    assert len(set(names)) == len(names) == len(Occupant().x)
 
 
 @pytest.mark.parametrize("model", [0, 1])
@@ -124,7 +124,7 @@ def test_sdof_on_four_springs_cosine():
     for s in range(n):
         o.do_step(s * h, h, forces())
         err = max(err, abs(o.x[2] - z0 * math.cos(w * (s + 1) * h)))
-    assert err < 2e-3 * z0
+    assert err < 3e-4 * z0  # explicit coupling error, O(h²)
     assert max(abs(v) for v in (o.x[0], o.x[1], o.x[3], o.x[4])) < 1e-12
 
 

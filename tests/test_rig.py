@@ -87,7 +87,8 @@ def test_random_flat_band_spectrum_and_rms():
     and zero outside, no drift (zero-mean displacement), seeded."""
     f1, f2, rms, D = 1.0, 20.0, 0.8, 16.0
     r = Rig(signal=2, f1=f1, f2=f2, rms=rms, duration=D, seed=7)
-    x, v, a, _ = (np.array(s) for s in r._table)
+    _, _, a, _ = (np.array(s) for s in r._table)
+    x, v = r._spectral
     assert math.sqrt(np.mean(a ** 2)) == pytest.approx(rms, rel=1e-12)
     n = a.size
     df = 1.0 / D
@@ -104,8 +105,12 @@ def test_random_flat_band_spectrum_and_rms():
                                atol=1e-9 * np.abs(np.fft.rfft(a)).max())
     np.testing.assert_allclose(np.fft.rfft(x)[1:] * 1j * w, np.fft.rfft(v)[1:],
                                atol=1e-9 * np.abs(np.fft.rfft(v)).max())
-    # interpolated signal between samples stays consistent, through the fade-in too
-    check_consistent(r, np.linspace(0.013, 5.0, 23), h=2e-4, rtol=1e-5)
+    # the integrated node values used between samples agree with the spectral x, v
+    X, V = np.array(r._table[0]), np.array(r._table[1])
+    assert np.abs(X - x).max() < 1e-6 * np.abs(x).max()
+    assert np.abs(V - v).max() < 1e-6 * np.abs(v).max()
+    # between samples x, v, a are exact derivatives of one another, through the fade-in too
+    check_consistent(r, np.linspace(0.013, 5.0, 23), h=2e-4, rtol=1e-7)
     same = Rig(signal=2, f1=f1, f2=f2, rms=rms, duration=D, seed=7)
     other = Rig(signal=2, f1=f1, f2=f2, rms=rms, duration=D, seed=8)
     assert same.motion(3.3) == r.motion(3.3)

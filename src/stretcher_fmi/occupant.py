@@ -23,10 +23,10 @@ come from a natural frequency and damping ratio on a rigid base: k = m (2π f)²
 Segment rotational inertias about their own CGs are neglected. Outputs: pelvis = torso
 segment, head_az = head segment, feet_az = legs segment.
 
-Tuning: supine vertical apparent mass on a rigid base peaks near 3.6 Hz with the defaults
-(head 5.0 Hz / 0.30, torso 3.8 Hz / 0.45, legs 4.5 Hz / 0.45), within the 3.7 → 2.4 Hz that
-Huang & Griffin (2008) report as magnitude rises from 0.125 to 1 m/s² r.m.s.; a linear model
-represents one magnitude only (here the low one, close to what a stretcher deck sees).
+Tuning: with the defaults (head 5.0 Hz / 0.30, torso 3.8 Hz / 0.45, legs 4.5 Hz / 0.45) the
+supine vertical apparent mass on a rigid base peaks at 3.5 Hz (1.5 × the static mass), within
+the 3.7 → 2.4 Hz that Huang & Griffin (2008) report as magnitude rises from 0.125 to
+1 m/s² r.m.s.; a linear model represents one magnitude only (here a low one, near 0.2 m/s²).
 Fore-aft torso 1.5 Hz / 0.40 (assumed).
 
 Equations: M q̈ + C q̇ + K q = Σ J_iᵀ F_i + Q_g, q = (x, y, z, φ, θ, z_head, z_torso, z_legs,
@@ -128,8 +128,8 @@ class Occupant(LinearSteppingMixin, Component):
                     for n in _TOP) + tuple(
         Port(n, "m/s2", "acceleration (deck under the pelvis, or body point)") for n in _ACC
     ) + tuple(Port(n, u, "deck pose at its centre") for n, u in _POSE)
-    STATES = tuple(State(f"state_{n}", u) for n, u in zip(_Q, _QU)) + tuple(
-        State(f"state_{n}_rate", u + "/s") for n, u in zip(_Q, _QU))
+    STATES = tuple(State(n, u) for n, u in zip(_Q, _QU)) + tuple(  # FMU: state.<name>
+        State(f"{n}_rate", u + "/s") for n, u in zip(_Q, _QU))
     FEEDTHROUGH = {n: tuple(_FORCES) for n in _ACC}
 
     def check_consistency(self) -> None:

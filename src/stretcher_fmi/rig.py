@@ -13,17 +13,20 @@ signal 1, log sweep from f1 to f2 over `duration`: phase ψ = (ω1/β)(e^{βτ} 
                   v and a are its analytic derivatives, so a = A sin ψ up to terms of
                   relative size β/ω (the sweep rate), fading in over ramp_cycles periods of
                   f1 and out over ramp_cycles periods of f2; x = 0 after the sweep.
-signal 2, random: Gaussian-like band-limited acceleration with the one-sided PSD G(f)
+signal 2, random: band-limited random acceleration with the one-sided PSD G(f)
                   ((m/s²)²/Hz): flat between f1 and f2 with r.m.s. `rms`, or linearly
                   interpolated from `psd_file` (CSV rows freq,psd; header allowed; zero
                   outside the table). Harmonics on the grid Δf = 1/duration with amplitude
                   √(2 G Δf) and seeded random phases, so the record's r.m.s. is √(Σ G Δf)
-                  (the flat level is set so this equals `rms` exactly); x, v, a and jerk come from one spectrum (X_x = −X_a/ω²,
-                  X_v = X_a/(jω), X_j = jω X_a), sampled at 32 points per period of the highest
-                  frequency, periodic with period `duration`, read by cubic Hermite
-                  interpolation (each quantity with its own exact derivative). The displacement
-                  is faded in as for the sine (over ramp_cycles periods of the lowest frequency)
-                  and v, a follow by the product rule.
+                  (the flat level is set so this equals `rms` exactly). x, v, a and jerk
+                  come from one spectrum (X_x = −X_a/ω², X_v = X_a/(jω), X_j = jω X_a),
+                  sampled at 32 points per period of the highest frequency, periodic with
+                  period `duration`. Between samples a is the cubic Hermite interpolant of
+                  (a, jerk) and v, x are its exact integrals (node values periodic and
+                  zero-mean), so x, v, a are exact derivatives of one another at every
+                  instant and match the spectral x, v at the samples to ~1e-7 relative. The
+                  displacement is faded in as for the sine (over ramp_cycles periods of the
+                  lowest frequency) and v, a follow by the product rule.
 The mount layout parameters are accepted for interface compatibility with the Vehicle and
 have no effect (rigid table).
 """
@@ -31,6 +34,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from array import array
 
 import numpy as np
@@ -109,7 +113,8 @@ class Rig(Component):
               "sweep duration / random record length (the record repeats)"),
         Param("rms", 1.0, "m/s2", 0.0, 100.0, "r.m.s. acceleration of the flat random band"),
         Param("psd_file", "", "", description="CSV freq,psd ((m/s2)2/Hz) for random; empty: "
-              "flat band f1-f2", kind="string"),
+              "flat band f1-f2; relative paths: FMU resources folder first, then the working "
+              "directory", kind="string"),
         Param("seed", 1, "", 0, 2 ** 31 - 1, "random seed", "integer"),
         Param("t_start", 0.0, "s", -1e6, 1e6, "time at which the signal starts"),
         *(Param(f"mount{i}_{c}", v, "m", -3.0, 3.0, "mount layout (no effect on a rigid table)")
@@ -124,7 +129,7 @@ class Rig(Component):
 
     def check_consistency(self) -> None:
         p = self.p
-        if p["signal"] == 2 and not p["psd_file"] and p["f2"] <= p["f1"]:
+        if p["signal"] == 2 and not str(p["psd_file"]).strip() and p["f2"] <= p["f1"]:
             raise ParameterError(self.NAME, "f2", f"= {p['f2']:g} must exceed f1 = "
                                  f"{p['f1']:g} for a random band")
 
@@ -140,16 +145,24 @@ class Rig(Component):
             self._beta = math.log(f2 / f1) / d
             self._ramp = p["ramp_cycles"] / f1
             self._ramp_out = p["ramp_cycles"] / f2
-        elif p["psd_file"] or p["f2"] > p["f1"]:  # else refused by check_consistency
+        elif str(p["psd_file"]).strip() or p["f2"] > p["f1"]:  # else: check_consistency
             self._build_random()
 
     # ---- random table --------------------------------------------------------------------
+    def _psd_path(self) -> str:
+        """psd_file; a relative path is looked up in the FMU resources first, then the cwd."""
+        path = str(self.p["psd_file"]).strip()
+        res = getattr(self, "resources", None)
+        if res and not os.path.isabs(path) and os.path.isfile(os.path.join(res, path)):
+            return os.path.join(res, path)
+        return path
+
     def psd(self, f):
         """One-sided acceleration PSD G(f) used by signal 2 ((m/s²)²/Hz)."""
         p = self.p
         f = np.asarray(f, float)
-        if p["psd_file"]:
-            ft, gt = read_psd_csv(p["psd_file"])
+        if str(p["psd_file"]).strip():
+            ft, gt = read_psd_csv(self._psd_path())
             return np.interp(f, ft, gt, left=0.0, right=0.0)
         band = (f >= p["f1"]) & (f <= p["f2"])
         df = 1.0 / p["duration"]
@@ -160,8 +173,8 @@ class Rig(Component):
 
     def _build_random(self) -> None:
         p = self.p
-        if p["psd_file"]:
-            ft, gt = read_psd_csv(p["psd_file"])
+        if str(p["psd_file"]).strip():
+            ft, gt = read_psd_csv(self._psd_path())
             nz = ft[gt > 0]
             fmin, fmax = (float(nz[0]), float(nz[-1])) if nz.size else (1.0, 1.0)
         else:
@@ -181,30 +194,51 @@ class Rig(Component):
         w = _TWO_PI * f
         w[0] = 1.0
         spectra = (-Xa / w ** 2, Xa / (1j * w), Xa, 1j * w * Xa)
-        x, v, a, j = (np.fft.irfft(s, n) for s in spectra)
-        self._dt = T / n
+        x, v, acc, jerk = (np.fft.irfft(sp, n) for sp in spectra)
+        dt = T / n
+        m = jerk * dt
+        # Between samples the acceleration is the cubic Hermite interpolant of (a, jerk);
+        # velocity and displacement are its exact first and second integrals, so x, v, a
+        # are consistent at every instant. Node values by the segment integrals:
+        #   V_{i+1} = V_i + dt (a_i/2 + m_i/12 + a_{i+1}/2 − m_{i+1}/12)
+        #   X_{i+1} = X_i + V_i dt + dt² (7a_i/20 + m_i/20 + 3a_{i+1}/20 − m_{i+1}/30)
+        acc -= acc.mean()  # exact zero mean: the velocity returns after one period
+        a1, m1 = np.roll(acc, -1), np.roll(m, -1)
+        dV = dt * (0.5 * acc + m / 12.0 + 0.5 * a1 - m1 / 12.0)
+        V = np.concatenate([[0.0], np.cumsum(dV)[:-1]])
+        dX0 = dt * dt * (7.0 * acc + m + 3.0 * a1) / 20.0 - dt * dt * m1 / 30.0
+        X = np.concatenate([[0.0], np.cumsum(V * dt + dX0)[:-1]])
+        # choose V_0 so that X returns after one period, X_0 so that x has zero mean
+        V += -(np.sum(V * dt + dX0)) / T
+        X = np.concatenate([[0.0], np.cumsum(V * dt + dX0)[:-1]])
+        X -= X.mean()
+        self._dt = dt
         self._n = n
-        self._table = tuple(array("d", s.tolist()) for s in (x, v, a, j))
+        self._table = tuple(array("d", q.tolist()) for q in (X, V, acc, m))
+        self._spectral = (x, v)  # the exact node values, for tests
         self._ramp = p["ramp_cycles"] / max(fmin, df)
-        self.record_rms = float(np.sqrt(np.mean(a ** 2)))
+        self.record_rms = float(np.sqrt(np.mean(acc ** 2)))
 
     def _random(self, tau):
-        fx, fv, fa, fj = self._table
-        s = tau / self._dt
+        X, V, A, M = self._table
+        dt = self._dt
+        s = tau / dt
         i = int(s)
         s -= i
         i %= self._n
-        i1 = i + 1 if i + 1 < self._n else 0
-        dt = self._dt
+        j = i + 1 if i + 1 < self._n else 0
+        a0, m0, a1, m1 = A[i], M[i], A[j], M[j]
         s2 = s * s
         s3 = s2 * s
-        h00 = 2.0 * s3 - 3.0 * s2 + 1.0
-        h10 = (s3 - 2.0 * s2 + s) * dt
-        h01 = 1.0 - h00
-        h11 = (s3 - s2) * dt
-        x = h00 * fx[i] + h10 * fv[i] + h01 * fx[i1] + h11 * fv[i1]
-        v = h00 * fv[i] + h10 * fa[i] + h01 * fv[i1] + h11 * fa[i1]
-        a = h00 * fa[i] + h10 * fj[i] + h01 * fa[i1] + h11 * fj[i1]
+        s4 = s3 * s
+        a = ((2.0 * s3 - 3.0 * s2 + 1.0) * a0 + (s3 - 2.0 * s2 + s) * m0
+             + (3.0 * s2 - 2.0 * s3) * a1 + (s3 - s2) * m1)
+        v = V[i] + dt * ((0.5 * s4 - s3 + s) * a0 + (0.25 * s4 - s3 / 1.5 + 0.5 * s2) * m0
+                         + (s3 - 0.5 * s4) * a1 + (0.25 * s4 - s3 / 3.0) * m1)
+        s5 = s4 * s
+        x = X[i] + V[i] * s * dt + dt * dt * (
+            (0.1 * s5 - 0.25 * s4 + 0.5 * s2) * a0 + (s5 / 20.0 - s4 / 6.0 + s3 / 6.0) * m0
+            + (0.25 * s4 - 0.1 * s5) * a1 + (s5 / 20.0 - s4 / 12.0) * m1)
         w, w1, w2 = fade_in(tau, self._ramp)
         return w * x, w1 * x + w * v, w2 * x + 2.0 * w1 * v + w * a
 

@@ -32,11 +32,12 @@ Defaults (assumed, ~3.5 t light-van ambulance, DESIGN.md section 4): sprung 2700
 Iyy 5500 kg m², Ixx 1500 kg m², a = 1.6 m, b = 1.7 m, track 1.7 m, springs 70 / 100 kN/m and
 dampers 4.5 / 5.5 kN s/m per front / rear corner, unsprung 110 / 180 kg per corner, tyres
 300 kN/m. Undamped natural frequencies (eigenvalues of the linear model, road mode):
-body bounce 1.50 Hz, roll 1.78 Hz, pitch 1.86 Hz, wheel hop rear 7.55 / 7.58 Hz and front
-9.25 / 9.26 Hz (anti-phase tramp / in-phase hop). Uncoupled closed-form estimates: bounce 1.57, roll 1.79,
-pitch 1.83, hop rear 7.50 and front 9.23 Hz (tests/test_vehicle.py). With the default
-dampers the body modes have about 24-25 % and the wheel-hop modes 36-39 % of critical
-damping. The rear hop lies a little below the 8-12 Hz DESIGN.md expects (heavy rear axle).
+body bounce 1.50 Hz, roll 1.78 Hz, pitch 1.86 Hz; wheel hop rear 7.55 / 7.58 Hz and front
+9.25 / 9.26 Hz (anti-phase tramp / in-phase hop). Uncoupled closed-form estimates: bounce
+1.57, roll 1.79, pitch 1.83, hop rear 7.50 and front 9.23 Hz (tests/test_vehicle.py). With
+the default dampers the body modes have about 24-25 % and the wheel-hop modes 36-39 % of
+critical damping. The rear hop lies a little below the 8-12 Hz DESIGN.md expects (heavy
+rear axle).
 
 Stepping: when the step is linear (symmetric dampers and no tyre tensile at either end of the
 step) the states advance by the exact discretisation (LinearStepper); otherwise by RK4 over
@@ -124,7 +125,7 @@ class Vehicle(LinearSteppingMixin, Component):
     OUTPUTS = tuple(Port(n, _unit(n), "floor motion at the mount") for n in _MOTION) + (
         Port("floor_az", "m/s2", "floor vertical acceleration under the stretcher centre"),
     ) + tuple(Port(n, _unit(n), "body CG state") for n in _BODY)
-    STATES = tuple(State(f"state_{n}", u) for n, u in (
+    STATES = tuple(State(n, u) for n, u in (  # the FMU registers them as state.<name>
         ("body_z", "m"), ("body_roll", "rad"), ("body_pitch", "rad"),
         ("unsprung_fl_z", "m"), ("unsprung_fr_z", "m"), ("unsprung_rl_z", "m"),
         ("unsprung_rr_z", "m"),
@@ -170,9 +171,14 @@ class Vehicle(LinearSteppingMixin, Component):
             tuple(c for i in range(N) for c in (rz, 0.0, -self._rx[i])))
         self._set_reference(getattr(self, "_u_ref", [0.0] * len(_FORCES)))
 
+    def reset(self) -> None:
+        super().reset()
+        self._lazy_rate = False
+        self._u_pp = None
+
     # ---- model ----------------------------------------------------------------------
-    # The per-step code works on the reduced input w = [z_r1..4, ż_r1..4, Qz, Qroll, Qpitch]:
-    # the 12 mount forces only ever enter through the three generalised force deviations.
+    # The equations work on the reduced input w = [z_r1..4, ż_r1..4, Qz, Qroll, Qpitch]: the
+    # 12 mount forces only ever enter through three generalised-force deviations (r × ΔF).
     def _reduce(self, u):
         f = u[8:8 + 3 * N]
         cz, cr, cp = self._qcoef
@@ -250,7 +256,8 @@ class Vehicle(LinearSteppingMixin, Component):
         g = self.p["g"]
         grav = np.array([-g, 0.0, 0.0, -g, -g, -g, -g])  # accelerations (velocity rows)
         # A_vq q + grav + B_F u_ref = 0 with B_F u_ref = −b
-        q = np.linalg.solve(A[7:, :7], b[7:] - grav)
+        # lstsq: no exception for a degenerate parameter set (e.g. all springs zero)
+        q = np.linalg.lstsq(A[7:, :7], b[7:] - grav, rcond=None)[0]
         return tuple(float(-self.p["tyre_k"] * q[3 + j]) for j in range(4))
 
     def static_tyre_loads(self):

@@ -90,14 +90,17 @@ def _finite(v):
     return float(v) if v is not None and math.isfinite(v) else None
 
 
-def weighted_rms(signal, fs: float, weighting, method: str = "sos") -> float:
+def weighted_rms(signal, fs: float, weighting, method: str = "fft") -> float:
     """Frequency-weighted r.m.s. a_w (m/s²) of an acceleration signal (ISO 2631-1 6.1)."""
     return m.rms(apply_weighting(signal, fs, weighting, method))
 
 
-def summarize_channel(signal, fs: float, weighting, method: str = "sos", tau: float = 1.0,
+def summarize_channel(signal, fs: float, weighting, method: str = "fft", tau: float = 1.0,
                       f_low: float = 0.5, f_high: float = 80.0) -> dict:
     """All comfort figures of one acceleration channel, JSON-ready (None for ±inf/NaN).
+
+    method: "fft" (exact analog weighting, default) or "sos" (causal digital filter), see
+    `stretcher_fmi.comfort.weighting.apply_weighting`.
 
     Keys: weighting, aw, vdv, mtvv, crest_factor, comfort, level_db, msdv, peak_weighted,
     duration_s, adequacy {…}, aw_third_octave, third_octave {centre_hz, rms, weighted_rms}.
@@ -127,7 +130,7 @@ def summarize_channel(signal, fs: float, weighting, method: str = "sos", tau: fl
 
 
 def evaluate_posture(signals: Mapping[str, np.ndarray], fs: float, posture: str = "recumbent",
-                     method: str = "sos") -> dict:
+                     method: str = "fft") -> dict:
     """Evaluate channels named by location and axis (pelvis_az, seat_x, ...) for a posture.
 
     Returns {"posture", "channels": {name: summary + "k"}, "point_values": {location: a_v},
@@ -163,7 +166,7 @@ def isolation_efficiency(aw_deck: float, aw_floor: float) -> float:
 
 
 def isolation_report(deck, floor, fs: float, weighting="Wk", target: float = ISOLATION_TARGET,
-                     method: str = "sos") -> dict:
+                     method: str = "fft") -> dict:
     """Weighted r.m.s. of deck and floor accelerations, η and whether it meets the target."""
     aw_deck = weighted_rms(deck, fs, weighting, method)
     aw_floor = weighted_rms(floor, fs, weighting, method)
@@ -173,17 +176,20 @@ def isolation_report(deck, floor, fs: float, weighting="Wk", target: float = ISO
             "meets_target": eta >= target}
 
 
-def settling_time(signal, fs: float, fraction: float = 0.05) -> float:
-    """Seconds from the peak of |signal| until it stays within fraction × peak; inf if never."""
+def settling_time(signal, fs: float, fraction: float = 0.05, min_quiet: float = 0.1) -> float:
+    """Seconds from the peak of |signal| until it stays within fraction × peak.
+
+    inf when it has not settled: the quiet tail after the last excursion must last at least
+    `min_quiet` × the record length (so a record cut off mid-ringing is not called settled).
+    """
     x = np.abs(np.asarray(signal, dtype=float))
     if x.size == 0:
         raise InputError("settling time of an empty signal")
     p = int(np.argmax(x))
     if x[p] == 0.0:
         return 0.0
-    above = np.flatnonzero(x > fraction * x[p])
-    last = int(above[-1])
-    if last == x.size - 1:
+    last = int(np.flatnonzero(x > fraction * x[p])[-1])
+    if x.size - 1 - last < min_quiet * x.size:
         return math.inf
     return (last + 1 - p) / float(fs)
 

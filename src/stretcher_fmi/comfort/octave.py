@@ -13,9 +13,15 @@ preferred values (0.5, 0.63, 0.8, 1, 1.25 …); computations use the exact ones.
 
 Band r.m.s., method="fft" (default): the one-sided periodogram of the linearly detrended record
 is integrated exactly over each band, a bin counting in proportion to its overlap with the band
-(Parseval: the bands of a signal inside 0.45-89 Hz add up to its mean square). method="filter":
-a bank of 3rd-order Butterworth band-pass SOS filters (IEC 61260 class-1 shape), r.m.s. of each
-output. Bands whose upper edge lies above fs/2 are left out.
+(Parseval: the bands of a signal inside 0.45-89 Hz add up to its mean square, for any signal,
+shocks included). The rectangular window leaks a pure tone that does not fit the record a whole
+number of times into the neighbouring bands (−1.5 % in the 0.8 Hz band for 60 s);
+window="hann" (normalised by the window's mean square) avoids that for tonal stationary
+signals, but weights the middle of the record more than its ends. method="filter": a bank of
+3rd-order Butterworth band-pass SOS filters (IEC 61260 class-1 shape) run twice over the record
+(its periodic extension, the same view as the FFT) so that the seconds-long start-up of the
+lowest bands does not bias them; r.m.s. of the second pass. Bands whose upper edge lies above
+fs/2 are left out.
 
 Band factor W_i: the exact analog |W(f_c)| at the exact centre (`band_factors`); the
 tabulated ISO factors are the same function at the nominal centre (differences ≤ 0.12 dB in
@@ -93,8 +99,12 @@ def band_factors(weighting, x, nominal: bool = False) -> np.ndarray:
 
 
 def third_octave(signal, fs: float, f_low: float = 0.5, f_high: float = 80.0,
-                 method: str = "fft", detrend: bool = True) -> ThirdOctave:
-    """Band r.m.s. of `signal` (sampled at fs Hz) in the 1/3-octave bands f_low…f_high."""
+                 method: str = "fft", detrend: bool = True,
+                 window: str | None = None) -> ThirdOctave:
+    """Band r.m.s. of `signal` (sampled at fs Hz) in the 1/3-octave bands f_low…f_high.
+
+    method "fft" (window None or "hann") or "filter"; detrend removes the linear trend first.
+    """
     x = np.asarray(signal, dtype=float)
     fs = float(fs)
     if x.ndim != 1 or x.size < 4:
@@ -112,6 +122,11 @@ def third_octave(signal, fs: float, f_low: float = 0.5, f_high: float = 80.0,
         from scipy.signal import detrend as _detrend
         x = _detrend(x, type="linear")
     if method == "fft":
+        if window not in (None, "hann"):
+            raise InputError(f"unknown window {window!r} (use None or 'hann')")
+        if window == "hann":
+            w = np.hanning(x.size)
+            x = x * w / math.sqrt(np.mean(w * w))
         ms = _fft_band_power(x, fs, lo, hi)
     elif method == "filter":
         ms = _filter_band_power(x, fs, lo, hi)
@@ -136,9 +151,10 @@ def _filter_band_power(x: np.ndarray, fs: float, lo: np.ndarray, hi: np.ndarray)
     from scipy.signal import butter, sosfilt
 
     out = np.empty(lo.size)
+    twice = np.concatenate([x, x])
     for i, (f1, f2) in enumerate(zip(lo, hi)):
         sos = butter(3, [f1, f2], btype="bandpass", fs=fs, output="sos")
-        y = sosfilt(sos, x)
+        y = sosfilt(sos, twice)[x.size:]
         out[i] = np.mean(y * y)
     return out
 

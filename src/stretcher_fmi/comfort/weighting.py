@@ -29,14 +29,19 @@ Digital form (`digital_sos`, any sample rate): cascaded second-order sections.
 - the other factors: matched poles (z = exp(s·T)) with a numerator fitted by least squares to
   the analog magnitude; then every free coefficient is refined by Levenberg-Marquardt on the
   log-magnitude error of the whole cascade over f1/4 … min(0.9·fs/2, 4·f2), with zeros and poles
-  reflected into the unit circle (minimum phase, always stable). At high rates, where the plain
-  prewarped bilinear cascade is already better, that one is used.
-Measured maximum error against the analog response (asserted by the tests):
-    fs = 100 Hz: ≤ 0.01 dB from 0.5 Hz to 45 Hz (0.9 × Nyquist; no response exists above 50 Hz)
-    fs = 10 kHz: ≤ 0.005 dB from 0.5 Hz to 80 Hz (and 0.1-400 Hz)
-ISO 8041 allows ±1 dB from 0.63 Hz to 63 Hz.
+  reflected into the unit circle (minimum phase, always stable). The refinement runs only when
+  the better of the closed forms (matched, or all-bilinear prewarped per factor, which wins at
+  high rates) is off by more than 0.002 dB; designs are cached per (weighting, fs).
+Measured maximum magnitude error against the analog response, every weighting (asserted by
+tests/test_comfort_weighting.py; Wf over 0.02-4 Hz):
+    fs = 100 Hz: ≤ 0.005 dB from 0.5 Hz to 45 Hz (0.9 × Nyquist; nothing exists above 50 Hz;
+                 measured worst 0.0027 dB, Wj)
+    fs = 10 kHz: ≤ 0.0001 dB from 0.1 Hz to 400 Hz (measured worst 2e-5 dB)
+ISO 8041 allows ±1 dB from 0.63 Hz to 63 Hz. Phase: the analog phase plus a pure delay of
+about one sample (residual ≤ 5° at fs = 100 Hz up to 40 Hz, < 0.1° at 1 kHz); a delay changes
+no r.m.s., VDV, MTVV or crest factor.
 
-`apply_weighting(..., method="fft")` multiplies the FFT of the record by the exact analog
+`apply_weighting(..., method="fft")`, the default, multiplies the FFT of the record by the exact analog
 H(j2πf) (a circular, zero-error weighting of the record taken as one period; the linear trend
 is removed first, which the analog filter's double zero at DC removes in steady state too).
 """
@@ -175,13 +180,17 @@ def digital_response(weighting: str | Weighting, fs: float, f) -> np.ndarray:
     return h
 
 
-def apply_weighting(x, fs: float, weighting: str | Weighting, method: str = "sos",
+def apply_weighting(x, fs: float, weighting: str | Weighting, method: str = "fft",
                     detrend: bool = True) -> np.ndarray:
     """Frequency-weighted copy of signal x sampled at fs (Hz).
 
-    method="sos": causal IIR (`digital_sos`), started in the steady state of a constant input
-    equal to x[0] so that a sensor offset does not ring the 0.4 Hz high-pass.
-    method="fft": exact analog response applied to the FFT of the (linearly detrended) record.
+    method="fft" (default): the exact analog response applied to the FFT of the (linearly
+    detrended) record — no digital error and no start-up transient, the record being taken as
+    one period of a steady signal.
+    method="sos": causal IIR (`digital_sos`), as an instrument would filter; started in the
+    steady state of a constant input equal to x[0] so that a sensor offset does not ring the
+    0.4 Hz high-pass, but a signal that starts abruptly still rings it for a few seconds
+    (a sine switched on at t = 0 shows a crest factor near 1.5 instead of √2).
     """
     x = np.asarray(x, dtype=float)
     fs = _check_fs(fs)

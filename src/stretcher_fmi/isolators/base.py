@@ -33,12 +33,12 @@ from dataclasses import replace
 from .. import ports
 from ..component import Component, Param, Port
 from ..errors import ParameterError
+from ..layout import DEFAULT_MOUNTS
 from .elements import limiter_force
 
 G = 9.81
 DECK_MASS, PATIENT_MASS = 40.0, 75.0  # kg, assumed defaults (common brief)
 STATIC_LOAD = (DECK_MASS + PATIENT_MASS) * G / 4.0  # N per mount, 282.0375
-MOUNT_XY = ((0.95, 0.275), (0.95, -0.275), (-0.95, 0.275), (-0.95, -0.275))
 N = ports.N_MOUNTS
 _NI = 6 * N  # first top input index
 
@@ -48,8 +48,8 @@ def _inputs():
     for name in ports.isolator_inputs():
         vel = "_v" in name
         end = "floor" if name.startswith("base") else "deck"
-        out.append(Port(name, "m/s" if vel else "m",
-                        f"{end} end {'absolute velocity' if vel else 'displacement from static equilibrium'}"))
+        what = "absolute velocity" if vel else "displacement from static equilibrium"
+        out.append(Port(name, "m/s" if vel else "m", f"{end} end {what}"))
     return tuple(out)
 
 
@@ -97,9 +97,9 @@ def common_params(**defaults) -> tuple[Param, ...]:
         Param("splay", 0, "", 0, 1, "1: right-hand mounts (mount_dy < 0) use -orient_roll",
               "boolean"),
     ]
-    for i, (dx, dy) in enumerate(MOUNT_XY, 1):
-        ps += [Param(f"mount{i}_dx", dx, "m", -5.0, 5.0, f"mount {i} x from stretcher centre"),
-               Param(f"mount{i}_dy", dy, "m", -2.0, 2.0, f"mount {i} y from stretcher centre")]
+    for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, 1):  # used here only to find the right side
+        ps += [Param(f"mount{i}_dx", dx, "m", -3.0, 3.0, f"mount {i} x from stretcher centre"),
+               Param(f"mount{i}_dy", dy, "m", -1.5, 1.5, f"mount {i} y from stretcher centre")]
     for i in range(1, N + 1):
         ps.append(Param(f"static_load{i}", STATIC_LOAD, "N", 0.0, 1e5,
                         f"vertical load carried by mount {i} at rest"))

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from ..component import Param, State
 from .base import N, IsolatorBase, common_params
+from .elements import levelling_rate
 
 
 class SelfLevelling(IsolatorBase):
@@ -44,7 +45,7 @@ class SelfLevelling(IsolatorBase):
     def _z_setup(self):
         p = self.p
         self._s0 = [0.0] * N
-        self._lv = (p["kz"], p["cz"], 1.0 / p["level_tau"], p["level_rate"],
+        self._lv = (p["kz"], p["cz"], p["level_tau"], p["level_rate"],
                     p["level_stroke"], bool(p["level_frozen"]))
         if p["kz"] <= 0.0:
             self._problem("kz", "must be > 0 for the self-levelling spring")
@@ -62,18 +63,10 @@ class SelfLevelling(IsolatorBase):
         return not self.p["level_frozen"]
 
     def _rate(self, j, lz, xj):
-        kz, cz, itau, rate, stroke, frozen = self._lv
+        kz, cz, tau, rate, stroke, frozen = self._lv
         if frozen:
             return 0.0
-        r = -lz * itau
-        if r > rate:
-            r = rate
-        elif r < -rate:
-            r = -rate
-        s = self._s0[j] + xj
-        if (r > 0.0 and s >= stroke) or (r < 0.0 and s <= 0.0):
-            return 0.0
-        return r
+        return levelling_rate(lz, self._s0[j] + xj, tau, rate, stroke)
 
     def _fz(self, j, m, lz, wz, x, u):
         kz, cz = self._lv[0], self._lv[1]
@@ -121,6 +114,14 @@ class SelfLevelling(IsolatorBase):
             if h > 0.0 and abs(x[j] - x_old[j]) >= rate * h * (1.0 - 1e-9):
                 m[2] += h  # moved at the rate limit throughout the step
         self._time += h
+
+    def extra_state(self):
+        """Usage bookkeeping for the FMU state (fmu_glue), so rollback restores the report."""
+        return {"usage": [list(m) for m in self._usage], "time": self._time}
+
+    def set_extra_state(self, state):
+        self._usage = [list(m) for m in state["usage"]]
+        self._time = state["time"]
 
     def stroke_total(self, x=None) -> list[float]:
         """Actuator extension s = s0 + state per mount (m), for the given or current states."""

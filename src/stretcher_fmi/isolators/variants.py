@@ -1,8 +1,9 @@
 """Passive and semi-active isolator variants: WireRope, Damped, TwoStage, SemiActive.
 
 All share the ports, mount frames, static equilibrium and limiter of ``base.IsolatorBase``;
-they differ in the law along each mount's local z axis (local x and y are wire rope springs
-kx/ky, cx/cy everywhere). Defaults are per mount:
+they differ in the law along each mount's local z axis. Local x and y are wire rope springs
+in every variant, by default kx = ky = 20 kN/m, cx = cy = 100 N s/m, linear (assumed; the
+thesis gives vertical values only). Defaults are per mount:
 
 - WireRope (assumed, no thesis value): kz = 30 kN/m, kx = ky = 20 kN/m, light damping
   (cz = 150, cx = cy = 100 N s/m, ζ ≈ 0.05–0.08 under 28.75 kg), softening on (r = 0.5,
@@ -44,9 +45,6 @@ class _RopeZ(IsolatorBase):
         self._zD[j], self._zg[j] = D, self._gz(D)
         return D, 0.0
 
-    def _spring_z(self, j, lz):
-        return self._gz(self._zD[j] + lz) - self._zg[j]
-
 
 class WireRope(_RopeZ):
     """3-axis wire rope bushing per mount: softening backbone, viscous damping and optional
@@ -86,9 +84,6 @@ class WireRope(_RopeZ):
 
     def _active_states(self):
         return bool(self.p["bw_enabled"])
-
-    def _fz(self, j, m, lz, wz, x, u):  # used only through the generic map (not here)
-        return self._spring_z(j, lz) - self.p["cz"] * wz  # pragma: no cover
 
     def output_map(self, t, x, u):
         """Unrolled over the three axes, constants precomputed (DESIGN.md section 6)."""

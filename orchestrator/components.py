@@ -1,0 +1,38 @@
+"""Model identifier -> physics class, for parameter tables and validation of overrides.
+
+The master itself knows components only through FMI; this table serves `params`, `--set`
+checks and the monolithic reference. A user's own FMU has no entry and is checked against
+its modelDescription instead.
+"""
+from __future__ import annotations
+
+from stretcher_fmi.errors import InputError
+
+
+def physics_classes() -> dict[str, type]:
+    from stretcher_fmi.isolators import VARIANTS
+    from stretcher_fmi.occupant import Occupant
+    from stretcher_fmi.rig import Rig
+    from stretcher_fmi.road import Road
+    from stretcher_fmi.vehicle import Vehicle
+    table = {"Road": Road, "Vehicle": Vehicle, "Rig": Rig, "Occupant": Occupant}
+    table.update(VARIANTS)
+    return table
+
+
+def physics_class(source: str) -> type | None:
+    return physics_classes().get(source)
+
+
+def check_parameter(instance: str, source: str, name: str, value):
+    """Convert and range-check one parameter value; raise a one-line InputError."""
+    cls = physics_class(source)
+    if cls is None:
+        return value
+    try:
+        spec = cls.parameter_spec(name)
+    except InputError:
+        known = ", ".join(s.name for s in cls.parameter_specs()[:6])
+        raise InputError(f"{instance} ({source}) has no parameter '{name}' "
+                         f"(see `stretcher-fmi params`; e.g. {known}, ...)") from None
+    return spec.check(f"{instance} ({source})", value)

@@ -1,0 +1,258 @@
+"""A scenario (road, speed, isolator, step, overrides) run through the FMU chain, and the
+comfort summary of the result."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stretcher_fmi import ports
+from stretcher_fmi.errors import InputError
+
+from .components import check_parameter, physics_class
+from .system import ISOLATOR_VARIANTS, System, default_system, read_ssd
+
+DEFAULT_STEP = 1e-3
+ROAD_CHOICES = "gravel, asphalt, flat, bump, pit, A..H or csv:PATH"
+
+
+@dataclass
+class Scenario:
+    isolator: str = "WireRope"
+    road: str = "gravel"
+    speed_kmh: float | None = None        # None: the road preset's speed
+    duration: float = 60.0
+    step: float = DEFAULT_STEP
+    algorithm: str = "gauss-seidel"
+    overrides: dict = field(default_factory=dict)   # "Instance.param" -> value
+    system_file: str | None = None
+    record_interval: float | None = None   # None: every step
+    vehicle: str = "Vehicle"
+
+    def check(self) -> None:
+        for name, value in (("duration", self.duration), ("step", self.step)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InputError(f"--{name} must be a positive number of seconds, got {value}")
+        if self.speed_kmh is not None and not (math.isfinite(self.speed_kmh) and 0 < self.speed_kmh <= 250):
+            raise InputError(f"--speed must be in (0, 250] km/h, got {self.speed_kmh:g}")
+        if self.step > 0.02:
+            raise InputError(f"--step {self.step:g} s is too large for stability of the wheel-hop "
+                             f"and limiter dynamics; use at most 0.02 s (default {DEFAULT_STEP:g})")
+        if self.duration / self.step > 5e7:
+            raise InputError(f"--duration {self.duration:g} s at --step {self.step:g} s is more "
+                             f"than 5e7 steps")
+        if self.record_interval is not None and self.record_interval < self.step:
+            raise InputError("record interval must not be shorter than the step")
+
+
+def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict:
+    from stretcher_fmi.road import road_preset
+    if road.startswith("csv:"):
+        path = Path(road[4:]).expanduser()
+        if not path.is_file():
+            raise InputError(f"road CSV not found: {path}")
+        params = {"road_type": 3, "csv_path": str(path.resolve())}
+    else:
+        try:
+            params = road_preset(road)
+        except InputError:
+            raise InputError(f"unknown road '{road}' (use {ROAD_CHOICES})") from None
+    if speed_kmh is not None:
+        params["speed_kmh"] = float(speed_kmh)
+    params["duration"] = float(duration)
+    return params
+
+
+def load_system(scenario: Scenario) -> System:
+    if scenario.system_file:
+        from .sspfile import load_ssp
+        system = load_ssp(Path(scenario.system_file))
+    else:
+        system = default_system(scenario.isolator, scenario.vehicle)
+    if scenario.system_file and scenario.isolator and "Isolator" in system.elements \
+            and system.elements["Isolator"].source != scenario.isolator:
+        system = swap_isolator(system, scenario.isolator)
+    return system
+
+
+def swap_isolator(system: System, variant: str) -> System:
+    if variant not in ISOLATOR_VARIANTS:
+        raise InputError(f"unknown isolator variant '{variant}' (known: {', '.join(ISOLATOR_VARIANTS)})")
+    cls = physics_class(variant)
+    return system.swap("Isolator", variant,
+                       lambda s: (set(cls.input_names()), set(cls.output_names())))
+
+
+def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
+    """Parameter values per instance: .ssv values, the road preset, derived static loads,
+    then the user's overrides (checked against each component's declared ranges)."""
+    params = {name: dict(el.parameters) for name, el in system.elements.items()}
+    if "Road" in params:
+        params["Road"].update(road_parameters(scenario.road, scenario.speed_kmh, scenario.duration))
+    user: dict[str, dict] = {}
+    for key, value in scenario.overrides.items():
+        inst, _, pname = key.partition(".")
+        if not pname or inst not in system.elements:
+            raise InputError(f"--set {key}: expected INSTANCE.PARAM with INSTANCE one of "
+                             f"{', '.join(system.elements)}")
+        user.setdefault(inst, {})[pname] = check_parameter(inst, system.elements[inst].source, pname, value)
+    for inst, values in user.items():
+        params[inst].update(values)
+    _share_layout(system, params, user)
+    if "Isolator" in params and "Occupant" in params:
+        _static_loads(system, params, user)
+    return params
+
+
+def _share_layout(system, params, user):
+    """The mount layout is one parameter set of Vehicle, Isolator and Occupant together:
+    a layout value given for one of them applies to all three."""
+    keys = {k for inst in user.values() for k in inst if k.startswith("mount") and k.endswith(("_dx", "_dy"))}
+    for key in keys:
+        value = next(user[i][key] for i in user if key in user[i])
+        for inst in ("Vehicle", "Isolator", "Occupant"):
+            if inst in params and physics_class(system.elements[inst].source) is not None:
+                params[inst][key] = value
+
+
+def _static_loads(system, params, user):
+    from stretcher_fmi.layout import DEFAULT_MOUNTS, static_mount_loads
+    occ_cls = physics_class(system.elements["Occupant"].source)
+    iso_cls = physics_class(system.elements["Isolator"].source)
+    if occ_cls is None or iso_cls is None:
+        return
+    occ = {s.name: s.default for s in occ_cls.parameter_specs()}
+    occ.update(params["Occupant"])
+    iso = {s.name: s.default for s in iso_cls.parameter_specs()}
+    iso.update(params["Isolator"])
+    active = [i for i in range(1, ports.N_MOUNTS + 1) if iso.get(f"mount{i}_active", 1)]
+    if len(active) < 3:
+        raise InputError(f"at least 3 active mounts are needed to carry the deck, got {len(active)}")
+    dx = [iso.get(f"mount{i}_dx", DEFAULT_MOUNTS[i - 1][0]) for i in active]
+    dy = [iso.get(f"mount{i}_dy", DEFAULT_MOUNTS[i - 1][1]) for i in active]
+    total = occ["deck_mass"] + occ["patient_mass"]
+    cg_dx = occ["patient_mass"] * occ.get("patient_dx", 0.0) / total
+    cg_dy = occ["patient_mass"] * occ.get("patient_dy", 0.0) / total
+    loads = static_mount_loads(dx, dy, total, cg_dx, cg_dy, occ.get("g", 9.81))
+    for i in range(1, ports.N_MOUNTS + 1):
+        key = f"static_load{i}"
+        if key in user.get("Isolator", {}):
+            continue
+        params["Isolator"][key] = loads[active.index(i)] if i in active else 0.0
+
+
+RECORDED = (
+    ["Vehicle.floor_az"] + [f"Vehicle.mount{i}_a{a}" for i in range(1, 5) for a in "xyz"]
+    + [f"Occupant.deck_a{a}" for a in "xyz"] + [f"Occupant.pelvis_a{a}" for a in "xyz"]
+    + ["Occupant.head_az", "Occupant.feet_az"]
+    + [f"Isolator.defl{i}_z" for i in range(1, 5)] + [f"Isolator.force{i}_z" for i in range(1, 5)]
+    + [f"Isolator.limiter{i}_contact" for i in range(1, 5)]
+)
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    columns: list[str]
+    data: np.ndarray
+    wall_time: float
+    summary: dict
+    partial: bool = False
+
+    def column(self, label: str) -> np.ndarray:
+        return self.data[:, self.columns.index(label)]
+
+
+def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master=None) -> RunResult:
+    """Run one scenario through the FMUs. A given `master` is reset and reused."""
+    from .fmu_build import ensure_fmus
+    from .master import DivergenceGuard, Master, Recorder
+
+    scenario.check()
+    system = load_system(scenario)
+    params = parameters_for(system, scenario)
+    t_wall = time.perf_counter()
+    if fmu_paths is None:
+        fmu_paths = ensure_fmus(names=sorted({el.source for el in system.elements.values()}))
+    own = master is None
+    if own:
+        master = Master(system, fmu_paths, scenario.algorithm)
+    try:
+        signals = [s for s in RECORDED if s.split(".")[0] in system.elements
+                   and s.split(".", 1)[1] in master.by_name[s.split(".")[0]].variables]
+        for s in signals:
+            master.request(s)
+        master.initialize(system.start_time, system.start_time + scenario.duration, scenario.step, params)
+        recorder = Recorder(signals, scenario.record_interval)
+        partial = False
+        try:
+            master.run([recorder, DivergenceGuard()], progress=progress)
+        except KeyboardInterrupt:
+            partial = True
+        wall = time.perf_counter() - t_wall
+        data = recorder.data()
+        result = RunResult(scenario, recorder.columns, data, wall, {}, partial)
+        result.summary = summarize(result)
+        return result
+    finally:
+        if own:
+            master.free()
+
+
+def summarize(result: RunResult) -> dict:
+    from stretcher_fmi.comfort.evaluate import weighted_rms
+    sc = result.scenario
+    t = result.data[:, 0]
+    fs = 1.0 / (t[1] - t[0]) if len(t) > 1 else 1.0
+    cols = result.columns
+
+    def col(label):
+        return result.data[:, cols.index(label)] if label in cols else None
+
+    def aw(sig, w):
+        return float(weighted_rms(sig, fs, w)) if sig is not None and len(sig) > 16 else float("nan")
+
+    def mean_of(labels):
+        arrs = [col(x) for x in labels if col(x) is not None]
+        return np.mean(arrs, axis=0) if arrs else None
+
+    floor = {"aw_x": aw(mean_of([f"Vehicle.mount{i}_ax" for i in range(1, 5)]), "Wd"),
+             "aw_y": aw(mean_of([f"Vehicle.mount{i}_ay" for i in range(1, 5)]), "Wd"),
+             "aw_z": aw(col("Vehicle.floor_az"), "Wk")}
+    deck = {f"aw_{a}": aw(col(f"Occupant.deck_a{a}"), "Wk" if a == "z" else "Wd") for a in "xyz"}
+    pelvis = {f"aw_{a}": aw(col(f"Occupant.pelvis_a{a}"), "Wk" if a == "z" else "Wd") for a in "xyz"}
+    head = {"aw_z": aw(col("Occupant.head_az"), "Wj")}
+    defl = [col(f"Isolator.defl{i}_z") for i in range(1, 5) if col(f"Isolator.defl{i}_z") is not None]
+    static = [-d[0] for d in defl]
+    stroke = [float(np.max(np.abs(d - d[0]))) for d in defl]
+    contacts = 0
+    for i in range(1, 5):
+        c = col(f"Isolator.limiter{i}_contact")
+        if c is not None:
+            contacts += int(np.sum((c[1:] > 0.5) & (c[:-1] <= 0.5)))
+    eff = (1.0 - deck["aw_z"] / floor["aw_z"]) * 100.0 if floor["aw_z"] > 0 else float("nan")
+    duration = float(t[-1] - t[0]) if len(t) else 0.0
+    return {
+        "isolator": sc.isolator, "road": sc.road,
+        "speed_kmh": sc.speed_kmh if sc.speed_kmh is not None else _preset_speed(sc.road),
+        "duration_s": duration, "step_s": sc.step, "algorithm": sc.algorithm,
+        "floor": floor, "deck": deck, "pelvis": pelvis, "head": head,
+        "isolation_efficiency_pct": eff, "isolation_target_met": bool(eff >= 30.0),
+        "static_deflection_mm": float(np.mean(static) * 1000.0) if static else float("nan"),
+        "max_stroke_mm": float(max(stroke) * 1000.0) if stroke else float("nan"),
+        "limiter_contacts": contacts,
+        "wall_time_s": result.wall_time,
+        "realtime_factor": duration / result.wall_time if result.wall_time > 0 else float("nan"),
+        "partial": result.partial,
+    }
+
+
+def _preset_speed(road: str):
+    from stretcher_fmi.road import road_preset
+    try:
+        return road_preset(road).get("speed_kmh")
+    except InputError:
+        return None
