@@ -70,6 +70,8 @@ def load_system(scenario: Scenario) -> System:
     if scenario.system_file:
         from .sspfile import load_ssp
         system = load_ssp(Path(scenario.system_file))
+        if scenario.duration is None:
+            scenario.duration = system.stop_time - system.start_time
     else:
         system = default_system(scenario.isolator, scenario.vehicle)
     if scenario.system_file and scenario.isolator and "Isolator" in system.elements \
@@ -176,7 +178,12 @@ def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master
     params = parameters_for(system, scenario)
     t_wall = time.perf_counter()
     if fmu_paths is None:
-        fmu_paths = ensure_fmus(names=sorted({el.source for el in system.elements.values()}))
+        fmu_paths = {}
+        if scenario.system_file:
+            from .sspfile import load_ssp_with_fmus
+            fmu_paths.update(load_ssp_with_fmus(Path(scenario.system_file))[1])
+        ours = sorted({el.source for el in system.elements.values()} - set(fmu_paths))
+        fmu_paths.update(ensure_fmus(names=ours) if ours else {})
     own = master is None
     if own:
         master = Master(system, fmu_paths, scenario.algorithm)

@@ -41,9 +41,13 @@ ISO 8041 allows ±1 dB from 0.63 Hz to 63 Hz. Phase: the analog phase plus a pur
 about one sample (residual ≤ 5° at fs = 100 Hz up to 40 Hz, < 0.1° at 1 kHz); a delay changes
 no r.m.s., VDV, MTVV or crest factor.
 
-`apply_weighting(..., method="fft")`, the default, multiplies the FFT of the record by the exact analog
-H(j2πf) (a circular, zero-error weighting of the record taken as one period; the linear trend
-is removed first, which the analog filter's double zero at DC removes in steady state too).
+`apply_weighting(..., method="fft")`, the default, multiplies the FFT of the record by the
+exact analog H(j2πf): the analog filter's steady-state response to the record repeated
+periodically — zero weighting error and no switch-on transient (a sine with a whole number of
+cycles gives exactly A·|W|/√2 and crest factor √2). Where the record's end does not join its
+start, the join acts like a short transient, about as large as the causal filter's start-up;
+`detrend=True` removes a linear trend first (for drifting sensors; it costs a little on
+periodic records). `method="sos"` filters causally, as an instrument does.
 """
 from __future__ import annotations
 
@@ -181,12 +185,12 @@ def digital_response(weighting: str | Weighting, fs: float, f) -> np.ndarray:
 
 
 def apply_weighting(x, fs: float, weighting: str | Weighting, method: str = "fft",
-                    detrend: bool = True) -> np.ndarray:
+                    detrend: bool = False) -> np.ndarray:
     """Frequency-weighted copy of signal x sampled at fs (Hz).
 
-    method="fft" (default): the exact analog response applied to the FFT of the (linearly
-    detrended) record — no digital error and no start-up transient, the record being taken as
-    one period of a steady signal.
+    method="fft" (default): the exact analog response applied to the FFT of the record (after
+    removing its linear trend if `detrend`) — no digital error and no start-up transient, the
+    record being taken as one period of a steady signal.
     method="sos": causal IIR (`digital_sos`), as an instrument would filter; started in the
     steady state of a constant input equal to x[0] so that a sensor offset does not ring the
     0.4 Hz high-pass, but a signal that starts abruptly still rings it for a few seconds

@@ -1,0 +1,70 @@
+"""SSP archives (.ssp = zip of SystemStructure.ssd + resources/*.fmu + resources/*.ssv)."""
+from __future__ import annotations
+
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+from stretcher_fmi.errors import InputError
+
+from .system import System, read_ssd, write_ssd, write_ssv
+
+_LOADED: dict[str, tuple] = {}
+
+
+def load_ssp(path: Path) -> System:
+    return load_ssp_with_fmus(path)[0]
+
+
+def load_ssp_with_fmus(path: Path) -> tuple[System, dict[str, Path]]:
+    """Read an .ssp (or a bare .ssd); return the system and the FMUs it ships."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError("system file not found", source=str(path))
+    if path.suffix == ".ssd":
+        system = read_ssd(path)
+        fmus = {p.stem: p for p in (path.parent / "resources").glob("*.fmu")}
+        return system, fmus
+    key = str(path.resolve())
+    if key in _LOADED:
+        return _LOADED[key][0].copy(), dict(_LOADED[key][1])
+    if not zipfile.is_zipfile(path):
+        raise InputError("not an SSP archive (zip with SystemStructure.ssd)", source=str(path))
+    tmp = Path(tempfile.mkdtemp(prefix="sfmi_ssp_"))
+    with zipfile.ZipFile(path) as zf:
+        if "SystemStructure.ssd" not in zf.namelist():
+            raise InputError("SSP archive has no SystemStructure.ssd", source=str(path))
+        zf.extractall(tmp)
+    system = read_ssd(tmp / "SystemStructure.ssd")
+    fmus = {p.stem: p for p in (tmp / "resources").glob("*.fmu")}
+    for el in system.elements.values():
+        if el.source not in fmus:
+            raise InputError(f"component '{el.name}' needs resources/{el.source}.fmu, which the "
+                             f"archive does not contain", source=str(path))
+    _LOADED[key] = (system, fmus)
+    return system.copy(), dict(fmus)
+
+
+def write_ssp(system: System, parameters: dict[str, dict], fmu_paths: dict[str, Path], out: Path,
+              connector_types=None) -> Path:
+    """Write the whole system as one .ssp archive, atomically."""
+    out = Path(out)
+    if out.suffix != ".ssp":
+        raise InputError(f"output file must end in .ssp, got '{out.name}'")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="sfmi_export_") as tmp:
+        tmp = Path(tmp)
+        (tmp / "resources").mkdir()
+        write_ssd(system, tmp / "SystemStructure.ssd", connector_types)
+        for name, el in system.elements.items():
+            write_ssv(name, parameters.get(name, {}), tmp / "resources" / f"{name}.ssv")
+        partial = out.with_name(out.name + ".partial")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.write(tmp / "SystemStructure.ssd", "SystemStructure.ssd")
+            for name in system.elements:
+                zf.write(tmp / "resources" / f"{name}.ssv", f"resources/{name}.ssv")
+            for source in sorted({el.source for el in system.elements.values()}):
+                zf.write(fmu_paths[source], f"resources/{source}.fmu")
+        os.replace(partial, out)
+    return out
