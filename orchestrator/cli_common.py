@@ -66,7 +66,7 @@ class Progress:
     def __init__(self, desc: str, total: int = 100, quiet: bool = False):
         from tqdm import tqdm
         self.bar = tqdm(total=total, desc=desc, unit="%", file=sys.stderr, leave=False,
-                        disable=quiet, bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+                        disable=quiet or not sys.stderr.isatty(), bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
         self._last = 0
 
     def __call__(self, k: int, n: int) -> None:

@@ -69,8 +69,9 @@ def main(args) -> int:
     if args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     scenarios = [scenario_from_args(args, isolator=v) for v in variants]
+    from .scenario import prepare
     for sc in scenarios:
-        sc.check()
+        prepare(sc)
     out = args.out or default_out_dir("compare")
     bar = tqdm(total=len(variants), desc="compare", unit="variant", file=sys.stderr, leave=False,
                disable=args.json)

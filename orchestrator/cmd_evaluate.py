@@ -39,6 +39,11 @@ def register(subparsers) -> None:
     p.add_argument("--posture", choices=("recumbent", "seated"), default="recumbent",
                    help="posture for default weightings and the total value (default: "
                         "recumbent)")
+    p.add_argument("--f-low", type=float, choices=(0.5, 1.0), default=0.5, metavar="HZ",
+                   help="lowest 1/3-octave band: 0.5 (ISO 2631-1, default) or 1 Hz")
+    p.add_argument("--method", choices=("fft", "sos"), default="fft",
+                   help="weighting: exact analog response by FFT (default) or the causal "
+                        "digital filter")
     p.add_argument("--json", action="store_true", help="print JSON keyed by channel")
     p.add_argument("--plot", metavar="PNG", help="plot file (default: <stem>_third_octave.png "
                                                  "next to the CSV)")
@@ -57,19 +62,32 @@ def _parse_columns(specs: list[str]) -> list[tuple[str, str | None]]:
     return out
 
 
-def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumbent") -> dict:
+def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumbent",
+                  method="fft", f_low=0.5) -> dict:
     """Summaries of the channels of a CSV file: {"fs", "duration_s", "channels", "total"}."""
     from stretcher_fmi import comfort
 
     specs = _parse_columns(columns or [])
+    given = {}
+    for name, weighting in specs:
+        if weighting:
+            try:
+                given[name] = comfort.get_weighting(weighting)
+            except InputError as exc:
+                raise InputError(f"--column {name}={weighting}: {exc}") from None
     table = comfort.read_signal_csv(path, [n for n, _ in specs] or None, fs=fs,
-                                    time_column=time_column)
-    chosen = dict(specs) if specs else {name: None for name in table.columns}
+                                    time_column=time_column, f_low=f_low)
+    names = [n for n, _ in specs] if specs else list(table.columns)
     channels = {}
-    for name, weighting in chosen.items():
-        w = comfort.get_weighting(weighting) if weighting else \
-            comfort.get_weighting(comfort.default_weighting(name, posture))
-        channels[name] = comfort.summarize_channel(table.columns[name], table.fs, w)
+    for name in dict.fromkeys(names):
+        w = given.get(name)
+        if w is None:
+            try:
+                w = comfort.get_weighting(comfort.default_weighting(name, posture))
+            except InputError as exc:
+                raise InputError(str(exc), source=str(path)) from None
+        channels[name] = comfort.summarize_channel(table.columns[name], table.fs, w, method,
+                                                   f_low=f_low)
     return {"fs": table.fs, "duration_s": table.duration, "channels": channels,
             "total": _total(channels, posture)}
 
@@ -177,7 +195,7 @@ def write_plot(result: dict, out: Path, title: str) -> Path:
 def run(args) -> int:
     path = Path(args.csv)
     result = evaluate_file(path, args.column, fs=args.fs, time_column=args.time_column,
-                           posture=args.posture)
+                           posture=args.posture, method=args.method, f_low=args.f_low)
     plot = None
     if not args.no_plot:
         plot = Path(args.plot) if args.plot else path.with_name(f"{path.stem}_third_octave.png")

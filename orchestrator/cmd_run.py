@@ -46,9 +46,9 @@ def print_summary(s: dict, out: Path | None, stream=sys.stdout) -> None:
 
 def main(args) -> int:
     from . import plots
-    from .scenario import run
+    from .scenario import prepare, run
     scenario = scenario_from_args(args)
-    scenario.check()
+    prepare(scenario)  # every input error before any output
     out = args.out or default_out_dir()
     bar = Progress("run", quiet=args.json)
     try:

@@ -168,14 +168,19 @@ class RunResult:
         return self.data[:, self.columns.index(label)]
 
 
+def prepare(scenario: Scenario) -> tuple[System, dict]:
+    """Check the scenario and derive every parameter: all input errors surface here."""
+    scenario.check()
+    system = load_system(scenario)
+    return system, parameters_for(system, scenario)
+
+
 def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master=None) -> RunResult:
     """Run one scenario through the FMUs. A given `master` is reset and reused."""
     from .fmu_build import ensure_fmus
     from .master import DivergenceGuard, Master, Recorder
 
-    scenario.check()
-    system = load_system(scenario)
-    params = parameters_for(system, scenario)
+    system, params = prepare(scenario)
     t_wall = time.perf_counter()
     if fmu_paths is None:
         fmu_paths = {}

@@ -96,6 +96,24 @@ def default_connections(vehicle: str = "Vehicle") -> list[Connection]:
 
 
 def default_system(isolator: str = "WireRope", vehicle: str = "Vehicle") -> System:
+    """The shipped default system (system/stretcher.ssd + .ssv), with the isolator variant
+    (and the Vehicle or the shaker Rig) chosen by swapping component sources."""
+    if isolator not in ISOLATOR_VARIANTS:
+        raise InputError(f"unknown isolator variant '{isolator}' (known: {', '.join(ISOLATOR_VARIANTS)})")
+    system = read_ssd(SYSTEM_DIR / "stretcher.ssd")
+    if isolator != system.elements["Isolator"].source:
+        system.elements["Isolator"].source = isolator  # identical port sets (tested)
+    if vehicle != "Vehicle":
+        layout = system.elements["Vehicle"].parameters
+        system.elements["Vehicle"] = Element("Vehicle", vehicle, {k: v for k, v in layout.items()
+                                                                   if k.startswith("mount")})
+        del system.elements["Road"]
+        system.connections = [c for c in system.connections if c.start_element != "Road"]
+    return system
+
+
+def generated_default_system(isolator: str = "WireRope", vehicle: str = "Vehicle") -> System:
+    """The default system built in code; `write_default()` ships it as SSP files."""
     if isolator not in ISOLATOR_VARIANTS:
         raise InputError(f"unknown isolator variant '{isolator}' (known: {', '.join(ISOLATOR_VARIANTS)})")
     elements = {}
@@ -238,3 +256,41 @@ def read_ssd(path: Path, ssv_root: Path | None = None) -> System:
         system.start_time = float(exp.get("startTime", 0.0))
         system.stop_time = float(exp.get("stopTime", 60.0))
     return system
+
+
+def shipped_parameter_sets() -> dict[str, dict]:
+    """The parameter sets shipped with the default system: the mount layout (one set shared
+    by Vehicle, Isolator and Occupant) and the occupant masses (DESIGN.md section 4)."""
+    from stretcher_fmi.layout import DEFAULT_MOUNTS
+    layout = {}
+    for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, start=1):
+        layout[f"mount{i}_dx"] = dx
+        layout[f"mount{i}_dy"] = dy
+    return {"Road": {"road_class": 3, "speed_kmh": 40.0},
+            "Vehicle": dict(layout, stretcher_x=-1.2),
+            "Isolator": dict(layout),
+            "Occupant": dict(layout, deck_mass=40.0, patient_mass=75.0)}
+
+
+def _physics_connectors(source: str):
+    from stretcher_fmi.isolators import VARIANTS
+    from stretcher_fmi.occupant import Occupant
+    from stretcher_fmi.rig import Rig
+    from stretcher_fmi.road import Road
+    from stretcher_fmi.vehicle import Vehicle
+    cls = dict(VARIANTS, Road=Road, Vehicle=Vehicle, Rig=Rig, Occupant=Occupant)[source]
+    return ([(p.name, "input", p.unit) for p in cls.INPUTS]
+            + [(p.name, "output", p.unit) for p in cls.OUTPUTS])
+
+
+def write_default(directory: Path = SYSTEM_DIR) -> None:
+    directory = Path(directory)
+    (directory / "resources").mkdir(parents=True, exist_ok=True)
+    system = generated_default_system()
+    write_ssd(system, directory / "stretcher.ssd", _physics_connectors)
+    for name, values in shipped_parameter_sets().items():
+        write_ssv(name, values, directory / "resources" / f"{name}.ssv")
+
+
+if __name__ == "__main__":
+    write_default()

@@ -6,7 +6,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from stretcher_fmi.comfort import magnitude
@@ -64,7 +63,9 @@ def test_json_defaults_and_closed_form_values(good_csv):
         assert s["vdv"] == pytest.approx((3 / 8) ** 0.25 * aw * math.sqrt(2) * DURATION ** 0.25,
                                          rel=0.01)
         assert s["mtvv"] == pytest.approx(aw, rel=0.01)
-        assert s["crest_factor"] == pytest.approx(math.sqrt(2), rel=0.01)
+        # √2, less what sampling misses of a crest between samples (phase step π f / fs)
+        assert math.sqrt(2) * math.cos(math.pi * f / FS) * 0.999 <= s["crest_factor"] \
+            <= math.sqrt(2) * 1.001
         assert s["third_octave"]["centre_hz"][0] == 0.5
         assert len(s["third_octave"]["rms"]) == len(s["third_octave"]["centre_hz"])
     # 0.8·|Wk(5 Hz)|/√2 = 0.588 m/s²: Annex C ranges overlap there
@@ -99,14 +100,14 @@ def test_seated_posture_back_x_defaults_to_wc(tmp_path):
     assert not path.with_name("seat_third_octave.png").exists()
 
 
-def bad(tmp_path, name, header, rows, *args):
+def bad(tmp_path, name, header, rows, *args, names_file=True):
     path = write_csv(tmp_path / name, header, rows)
     proc = run_cli(path, "--no-plot", *args)
     assert proc.returncode == 2, (proc.stdout, proc.stderr)
     assert "Traceback" not in proc.stderr
     err = proc.stderr.strip()
     assert len(err.splitlines()) == 1, err
-    assert name in err
+    assert (name in err) or not names_file
     return err
 
 
@@ -149,8 +150,12 @@ def test_irregular_sampling(tmp_path):
 
 
 def test_too_short_for_lowest_band(tmp_path):
+    # the 0.5 Hz band is 0.116 Hz wide: it needs T ≥ 8.6 s; the 1 Hz band T ≥ 4.3 s
     err = bad(tmp_path, "h.csv", HEADER, good_rows(duration=5.0))
     assert "too short" in err and "0.5 Hz" in err
+    proc = run_cli(tmp_path / "h.csv", "--f-low", "1", "--json", "--no-plot")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["pelvis_az"]["third_octave"]["centre_hz"][0] == 1.0
 
 
 def test_ragged_row_no_time_column_unknown_weighting(tmp_path):
@@ -158,8 +163,9 @@ def test_ragged_row_no_time_column_unknown_weighting(tmp_path):
     rows[5] = rows[5][:2]
     assert "fields" in bad(tmp_path, "i.csv", HEADER, rows)
     assert "no time column" in bad(tmp_path, "j.csv", HEADER[1:], good_rows(time=False))
-    assert "weighting" in bad(tmp_path, "k.csv", HEADER, good_rows(), "--column",
-                              "pelvis_az=Wq")
+    err = bad(tmp_path, "k.csv", HEADER, good_rows(), "--column", "pelvis_az=Wq",
+              names_file=False)  # an option error names the option
+    assert "--column pelvis_az=Wq" in err and "unknown frequency weighting" in err
     assert "cannot infer" in bad(tmp_path, "l.csv", ["time", "accel"],
                                  [r[:2] for r in good_rows()])
 

@@ -106,9 +106,9 @@ class ComponentSlave(Fmi2Slave):
         del vr
 
     def _set_one(self, vr, value):
-        self._r[vr] = float(value)
         if vr < self._i0:
-            self._set_param(vr, value)
+            self._set_param(vr, value)  # raises after initialisation: keep the old value
+        self._r[vr] = float(value)
         self._stale = True
 
     def _set_param(self, vr, value):

@@ -37,11 +37,16 @@ import numpy as np
 
 from . import ports
 from .isolators import VARIANTS
+from .layout import probe_affine
 from .occupant import Occupant
 from .road import Road
 from .vehicle import Vehicle
 
 N = ports.N_MOUNTS
+# Longest solver step. Without a cap a resting system (flat road) lets the step grow until
+# the error estimate reaches atol, and the lightly damped modes then carry atol-sized noise
+# (~1e-6 m/s² at the feet); 5 ms keeps the fastest mode (wheel hop, 9 Hz) well resolved.
+MAX_STEP = 5e-3
 _MOTION = [f"{i}_{q}{a}" for i in range(1, N + 1) for q in ("", "v") for a in ports.AXES]
 
 
@@ -117,6 +122,49 @@ class CoupledSystem:
         self.occupant.initialize(t0, list(f))
         self.vehicle.initialize(t0, road + [-v for v in f])
         self.x0 = np.array([*self.vehicle.x, *self.occupant.x, *self.isolator.x], float)
+        self._setup_fast()
+
+    def _setup_fast(self) -> None:
+        """Matrices of the linear parts for ``rhs_fast``: the Occupant always, the Vehicle
+        when its dampers are symmetric (lift-off is checked per call, see ``rhs_fast``)."""
+        veh, occ = self.vehicle, self.occupant
+        self.fast = veh.p["damper_rebound_ratio"] == 1.0
+        if not self.fast:
+            return
+        nv, no, m = self.nv, self.no, 3 * N
+        Av, Bv, bv = veh.linear_matrices()
+        Ao, Bo, bo = occ.linear_matrices()
+        Wv = probe_affine(lambda x, u: veh.output_map(0.0, x, u), nv, 8 + m, stack=True)
+        Wo = probe_affine(lambda x, u: occ.output_map(0.0, x, u), no, m, stack=True)
+        # isolator inputs as an affine map of [x_v; x_o] (mount motion: states only)
+        P = np.zeros((self.n_in_iso, nv + no + 1))
+        for j, k in self._iso_from_veh:
+            assert not Wv[k, nv:-1].any(), "vehicle mount motion must not depend on inputs"
+            P[j, :nv], P[j, -1] = Wv[k, :nv], Wv[k, -1]
+        for j, k in self._iso_from_occ:
+            assert not Wo[k, no:-1].any(), "occupant mount motion must not depend on inputs"
+            P[j, nv:nv + no], P[j, -1] = Wo[k, :no], Wo[k, -1]
+        self._P, self._p = P[:, :-1], P[:, -1]
+        # d/dt [x_v; x_o] = W·[x_v; x_o; road; f; 1], f = isolator forces on the deck
+        W = np.zeros((nv + no, nv + no + 8 + m + 1))
+        W[:nv, :nv], W[:nv, nv + no:nv + no + 8] = Av, Bv[:, :8]
+        W[:nv, nv + no + 8:-1], W[:nv, -1] = -Bv[:, 8:], bv  # the floor gets −f
+        W[nv:, nv:nv + no], W[nv:, nv + no + 8:-1], W[nv:, -1] = Ao, Bo, bo
+        self._W = W
+        self._Wv, self._Wo = Wv, Wo
+        self._lift = bool(veh.p["tyre_liftoff"]) and veh.p["excitation_mode"] != 1
+        self._tyre = (veh.static_tyre_loads(), veh.p["tyre_k"], veh.p["tyre_c"])
+
+    def state_index(self, label: str) -> int:
+        """Index in the coupled state of "Instance.state" (e.g. "Occupant.deck_z")."""
+        inst, _, name = label.partition(".")
+        offset = {"Vehicle": 0, "Occupant": self.nv, "Isolator": self.nv + self.no}
+        if inst not in offset:
+            raise KeyError(f"no states in '{inst}' (Vehicle, Occupant or Isolator)")
+        names = [st.name for st in self.names[inst].STATES]
+        if name not in names:
+            raise KeyError(f"{inst} has no state '{name}' (known: {', '.join(names)})")
+        return offset[inst] + names.index(name)
 
     def split(self, x):
         nv, no = self.nv, self.no
@@ -136,6 +184,27 @@ class CoupledSystem:
         di = self.isolator.derivatives(t, xi, ui) if self.ni else []
         return [*dv, *do, *di]
 
+    def rhs_fast(self, t, x):
+        """As ``rhs``, with the linear Vehicle and Occupant as one matrix product (the
+        isolator stays its own Python code). Falls back to ``rhs`` while a tyre is off the
+        road (the only nonlinearity of a symmetric-damper vehicle)."""
+        n = self.nv + self.no
+        xl = x.tolist() if isinstance(x, np.ndarray) else list(x)
+        road = self.road.output_map(t, [], [])
+        if self._lift:
+            t0, kt, ct = self._tyre
+            for j in range(4):
+                if t0[j] + kt * (road[j] - xl[3 + j]) + ct * (road[4 + j] - xl[10 + j]) < 0.0:
+                    return self.rhs(t, xl)
+        ui = (self._P @ np.asarray(x[:n]) + self._p).tolist()
+        xi = xl[n:]
+        yi = self.isolator.output_map(t, xi, ui)
+        f = [yi[k] for k in self._force_idx]
+        d = (self._W @ np.array([*xl[:n], *road, *f, 1.0])).tolist()
+        if self.ni:
+            d += self.isolator.derivatives(t, xi, ui)
+        return d
+
     def outputs(self, t, x) -> dict[str, list[float]]:
         """Every output of every component at (t, x), keyed by instance."""
         xv, xo, xi = self.split(x)
@@ -149,13 +218,37 @@ class CoupledSystem:
                 "Occupant": self.occupant.output_map(t, xo, f),
                 "Isolator": yi}
 
+    def output_table(self, t, X) -> np.ndarray:
+        """Outputs of every component (columns as ``labels()``) at times t (n,), states X
+        (n, n_states). The linear Vehicle and Occupant outputs as matrix products."""
+        t = np.asarray(t, float)
+        X = np.asarray(X, float)
+        if not self.fast:
+            rows = []
+            for tk, xk in zip(t, X):
+                out = self.outputs(float(tk), xk)
+                rows.append([v for name in self.names for v in out[name]])
+            return np.array(rows)
+        n = self.nv + self.no
+        road = np.array([self.road.output_map(float(tk), [], []) for tk in t]).reshape(len(t), -1)
+        UI = X[:, :n] @ self._P.T + self._p
+        iso = np.array([self.isolator.output_map(float(tk), xi, ui) for tk, xi, ui
+                        in zip(t, X[:, n:].tolist(), UI.tolist())])
+        F = iso[:, self._force_idx]
+        one = np.ones((len(t), 1))
+        yv = np.hstack([X[:, :self.nv], road, -F, one]) @ self._Wv.T
+        yo = np.hstack([X[:, self.nv:n], F, one]) @ self._Wo.T
+        return np.hstack([road, yv, iso, yo])
+
     def labels(self) -> list[str]:
         return [f"{name}.{n}" for name, comp in self.names.items() for n in comp.output_names()]
 
     def max_step_hint(self) -> float:
-        """Time a road table cell lasts (the excitation is a cubic per cell)."""
-        rate = getattr(self.road, "_rate", 0.0)
-        return 1.0 / rate if rate > 0 else math.inf
+        """The time one road table cell lasts (the excitation is one cubic per cell, its
+        second derivative jumps at the nodes), at most MAX_STEP."""
+        _, d = self.road.grid  # s for a CSV replay, m of travel otherwise
+        cell = d if self.road.p["road_type"] == 3 else d / (self.road.p["speed_kmh"] / 3.6)
+        return min(cell, MAX_STEP)
 
 
 def _rk4(f, x0, t_out, h):
@@ -179,32 +272,34 @@ def _rk4(f, x0, t_out, h):
 def simulate_monolithic(params: dict[str, dict], duration: float, output_dt: float,
                         isolator: str = "WireRope", rtol: float = 1e-8, atol: float = 1e-10,
                         max_step: float | None = None, method: str = "DOP853",
-                        fixed_step: float = 1e-4, t0: float = 0.0):
+                        fixed_step: float = 1e-4, t0: float = 0.0,
+                        x0_offset: dict[str, float] | None = None):
     """Solve the coupled chain; return (t, signals) with signals keyed "Instance.output".
 
     params: instance name -> {parameter: value}, as orchestrator.scenario.parameters_for
     returns it. t = t0 + k·output_dt, k = 0..round(duration/output_dt). method: a solve_ivp
     method ("DOP853", "RK45", "Radau", ...) with rtol/atol and max_step (default: one road
-    table cell), or "fixed" for classic RK4 at `fixed_step`.
+    table cell), or "fixed" for classic RK4 at `fixed_step` (a cross-check; slower than
+    DOP853). x0_offset ("Instance.state" -> value) displaces the start from the static
+    equilibrium after initialisation (free-response tests); the static references stay.
     """
     from scipy.integrate import solve_ivp
 
     sys_ = CoupledSystem(params, isolator, t0)
+    f = sys_.rhs_fast if sys_.fast else sys_.rhs
+    for label, value in (x0_offset or {}).items():
+        sys_.x0[sys_.state_index(label)] += float(value)
     n_out = int(round(duration / output_dt))
     t_out = t0 + output_dt * np.arange(n_out + 1)
     if method == "fixed":
-        X = _rk4(sys_.rhs, sys_.x0, t_out, fixed_step)
+        X = _rk4(f, sys_.x0, t_out, fixed_step)
     else:
         if max_step is None:
             max_step = sys_.max_step_hint()
-        sol = solve_ivp(sys_.rhs, (t_out[0], t_out[-1]), sys_.x0, method=method, t_eval=t_out,
+        sol = solve_ivp(f, (t_out[0], t_out[-1]), sys_.x0, method=method, t_eval=t_out,
                         rtol=rtol, atol=atol, max_step=max_step)
         if not sol.success:
             raise RuntimeError(f"monolithic reference failed: {sol.message}")
         X = sol.y.T
-    labels = sys_.labels()
-    rows = np.empty((len(t_out), len(labels)))
-    for k, (t, x) in enumerate(zip(t_out, X)):
-        out = sys_.outputs(float(t), x)
-        rows[k] = [v for name in sys_.names for v in out[name]]
-    return t_out, {lab: rows[:, j] for j, lab in enumerate(labels)}
+    table = sys_.output_table(t_out, X)
+    return t_out, {lab: table[:, j] for j, lab in enumerate(sys_.labels())}

@@ -1,5 +1,10 @@
 """Ride comfort per ISO 2631-1:1997 (and the Chinese test standards that follow it).
 
+The thesis evaluated its road tests per GB/T 4970-1996, QC/T 677-2001 and GB/T 18368-2001,
+which (by its account) apply ISO 2631-1:1997 through the 1/3-octave band method with frequency
+and axis weightings. We have no copy of those three standards: everything here follows
+ISO 2631-1:1997, and each module says where a Chinese standard could not be confirmed.
+
 Not an FMU module: it may use numpy and scipy. Pieces:
 - `weighting`: Wk, Wd, Wf, Wc, We, Wj, Wb — exact analog H(s), digital SOS for any fs, FFT;
 - `metrics`: a_w, running r.m.s., MTVV, VDV, MSDV, crest factor, adequacy flags, total value,

@@ -20,7 +20,8 @@ Postures (`POSTURES`: location_axis → (weighting, axis factor k)); axes are th
 Isolation efficiency η = (1 − a_w,deck / a_w,floor) × 100 %, design target ≥ 30 % (thesis).
 Shock (thesis, Simulink bump/pit study): peak accelerations, shock efficiency
 (1 − peak deck / peak floor) × 100 %, peak relative displacement, settling time of the response
-to 5 % of its peak (time from the peak until it stays within ±5 % of the peak value).
+to 5 % of its peak (time from the peak until it stays within ±5 % of the peak value; "not
+settled" — inf, None in summaries — unless that quiet tail lasts ≥ 10 % of the record).
 """
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ import numpy as np
 
 from ..errors import InputError
 from . import metrics as m
+from .csvio import read_signal_csv  # noqa: F401  (the loader lives in csvio; re-exported here)
 from .octave import third_octave
 from .weighting import apply_weighting, get_weighting
 

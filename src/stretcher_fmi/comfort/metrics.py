@@ -14,8 +14,8 @@ ISO 2631-1:1997.
   motion sickness).
 - `adequacy`: the ratios of 6.3.3 beyond which the additional methods should be used,
   MTVV/a_w > 1.5 and VDV/(a_w·T^¼) > 1.75, with the crest factor > 9 of 6.2.1.
-- `total_value`: a_v = [Σ k_j² a_wj²]^½ (6.5); axis factors k in `stretcher_fmi.comfort.
-  evaluate.POSTURES` (seated comfort: 8.2; health: 7.2.3).
+- `total_value`: a_v = [Σ k_j² a_wj²]^½ (6.5); the comfort axis factors k of each posture
+  are in `stretcher_fmi.comfort.evaluate.POSTURES` (8.2).
 - `comfort_reactions`: the overlapping ranges of Annex C (C.2.3, public transport), taken as
   half-open intervals [lower, upper): 0.5 m/s² is both "a little" and "fairly uncomfortable".
 - `level_db`: L = 20·lg(a / a0) with a0 = 10⁻⁶ m/s² (reference value of ISO 1683).

@@ -155,8 +155,7 @@ def fit_band(weighting: str | Weighting, fs: float) -> tuple[float, float]:
 
 
 @lru_cache(maxsize=64)
-def _sos_cached(name: str, fs: float) -> np.ndarray:
-    w = WEIGHTINGS[name]
+def _sos_cached(w: Weighting, fs: float) -> np.ndarray:
     lo, hi = fit_band(w, fs)
     grid = np.geomspace(lo, hi, 240)
     target = np.log(magnitude(w, grid))
@@ -167,11 +166,7 @@ def _sos_cached(name: str, fs: float) -> np.ndarray:
 
 def digital_sos(weighting: str | Weighting, fs: float) -> np.ndarray:
     """Second-order sections (n × 6, scipy layout) of the weighting at sample rate fs (Hz)."""
-    w = get_weighting(weighting)
-    fs = _check_fs(fs)
-    if w.name not in WEIGHTINGS or WEIGHTINGS[w.name] != w:
-        raise InputError(f"digital_sos needs a registered weighting, got {w.name!r}")
-    return np.array(_sos_cached(w.name, fs))
+    return np.array(_sos_cached(get_weighting(weighting), _check_fs(fs)))
 
 
 def digital_response(weighting: str | Weighting, fs: float, f) -> np.ndarray:

@@ -1,0 +1,19 @@
+"""Shared fixtures: FMUs are built once per session into the cache (keyed by source hash)."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def fmu_paths():
+    from orchestrator.fmu_build import ensure_fmus
+    return ensure_fmus()
+
+
+def run_cli(*args, timeout=600, cwd=None):
+    """Run the CLI as a user would; returns CompletedProcess (text)."""
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], capture_output=True,
+                          text=True, timeout=timeout, cwd=cwd, env=env)

@@ -1,0 +1,113 @@
+"""The CLI driven through subprocess, as a user would."""
+import json
+
+import pytest
+
+from conftest import run_cli
+
+
+def test_help_lists_the_commands():
+    p = run_cli("--help")
+    assert p.returncode == 0
+    for cmd in ("run", "compare", "evaluate", "params", "build", "export-ssp"):
+        assert cmd in p.stdout
+
+
+def test_run_writes_results_summary_and_plots(tmp_path, fmu_paths):
+    out = tmp_path / "r"
+    p = run_cli("run", "--duration", "3", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "isolation efficiency" in p.stdout and "weighted r.m.s." in p.stdout
+    for name in ("results.csv", "summary.json", "time_histories.png", "psd.png"):
+        assert (out / name).stat().st_size > 0
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("isolator", "road", "speed_kmh", "duration_s", "step_s", "isolation_efficiency_pct",
+                "static_deflection_mm", "max_stroke_mm", "limiter_contacts", "wall_time_s", "realtime_factor"):
+        assert key in s
+    for block in ("floor", "deck", "pelvis"):
+        assert set(s[block]) == {"aw_x", "aw_y", "aw_z"}
+    assert s["isolator"] == "WireRope" and s["road"] == "gravel" and s["speed_kmh"] == 40
+    assert s["duration_s"] == pytest.approx(3.0)
+    eff = (1 - s["deck"]["aw_z"] / s["floor"]["aw_z"]) * 100
+    assert s["isolation_efficiency_pct"] == pytest.approx(eff)
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and "Occupant.deck_az" in header
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_run_options_and_json(tmp_path, fmu_paths):
+    p = run_cli("run", "--isolator", "Damped", "--road", "asphalt", "--speed", "50", "--duration", "2",
+                "--step", "0.0005", "--algorithm", "jacobi", "--set", "Occupant.patient_mass=90",
+                "--json", "--no-plots", "--out", str(tmp_path / "o"))
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert (s["isolator"], s["road"], s["speed_kmh"], s["step_s"], s["algorithm"]) == \
+        ("Damped", "asphalt", 50.0, 0.0005, "jacobi")
+    # the heavier patient sags further on the linear Damped spring: (40+90) g / (4 k)
+    assert s["static_deflection_mm"] == pytest.approx(130 * 9.81 / (4 * 2737) * 1000, rel=5e-3)
+
+
+def test_run_from_an_exported_ssp(tmp_path, fmu_paths):
+    ssp = tmp_path / "s.ssp"
+    assert run_cli("export-ssp", str(ssp), "--isolator", "TwoStage", "--duration", "1").returncode == 0
+    p = run_cli("run", "--system", str(ssp), "--isolator", "TwoStage", "--duration", "1", "--json",
+                "--no-plots", "--out", str(tmp_path / "o"))
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["isolator"] == "TwoStage"
+
+
+def test_params_lists_values_units_ranges(fmu_paths):
+    p = run_cli("params", "--isolator", "TwoStage", "--json")
+    assert p.returncode == 0, p.stderr
+    rows = {f"{r['instance']}.{r['name']}": r for r in json.loads(p.stdout)}
+    assert rows["Isolator.k2"]["value"] == pytest.approx(30101.4)
+    assert rows["Occupant.patient_mass"]["unit"] == "kg" and rows["Occupant.patient_mass"]["min"] >= 0
+    assert rows["Isolator.static_load1"]["value"] == pytest.approx(115 * 9.81 / 4)
+    assert rows["Road.speed_kmh"]["value"] == 40
+
+
+def test_compare_two_variants_in_parallel(tmp_path, fmu_paths):
+    out = tmp_path / "c"
+    p = run_cli("compare", "WireRope", "Damped", "--duration", "2", "--jobs", "2", "--out", str(out), "--json")
+    assert p.returncode == 0, p.stderr
+    report = json.loads(p.stdout)
+    assert set(report["variants"]) == {"WireRope", "Damped"} and not report["failed"]
+    for name in ("compare.json", "efficiency.png", "psd_overlay.png", "deflection_vs_efficiency.png", "compare.csv"):
+        assert (out / name).exists()
+    header = (out / "compare.csv").read_text().splitlines()[0].split(",")
+    assert header == ["time", "floor_az", "deck_az_WireRope", "deck_az_Damped"]
+
+
+BAD = [
+    (["run", "--isolator", "Foam"], "unknown isolator variant 'Foam'"),
+    (["run", "--road", "cobbles"], "unknown road 'cobbles'"),
+    (["run", "--road", "csv:/nonexistent.csv"], "road CSV not found"),
+    (["run", "--step", "0"], "--step"),
+    (["run", "--step", "-1e-3"], "--step"),
+    (["run", "--step", "0.5"], "too large for stability"),
+    (["run", "--duration", "-3"], "--duration"),
+    (["run", "--speed", "0"], "--speed"),
+    (["run", "--speed", "900"], "--speed"),
+    (["run", "--set", "Occupant.patient_mass=-75"], "patient_mass"),
+    (["run", "--set", "Occupant.patient_mass=heavy"], "must be a number"),
+    (["run", "--set", "Isolator.stiffness=3"], "no parameter 'stiffness'"),
+    (["run", "--set", "patient_mass=3"], "INSTANCE.PARAM=VALUE"),
+    (["run", "--set", "Trolley.mass=3"], "INSTANCE one of"),
+    (["run", "--system", "/nonexistent.ssp"], "not found"),
+    (["run", "--algorithm", "newton"], "invalid choice"),
+    (["compare", "Foam"], "unknown isolator variant"),
+    (["compare", "--jobs", "0"], "--jobs"),
+    (["params", "--isolator", "Foam"], "unknown isolator variant"),
+    (["export-ssp", "out.zip"], "must end in .ssp"),
+]
+
+
+@pytest.mark.parametrize("args,message", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input_gives_one_line_error_and_exit_2(args, message, tmp_path):
+    p = run_cli(*args, "--duration", "1", cwd=tmp_path) if args[0] in ("run",) and "--duration" not in args \
+        else run_cli(*args, cwd=tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert message in p.stderr
+    assert "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").rglob("summary.json"))

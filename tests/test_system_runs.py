@@ -1,0 +1,84 @@
+"""System runs through the FMU chain: static equilibrium, variant swap, algorithms, libcosim."""
+import numpy as np
+import pytest
+
+from orchestrator.scenario import Scenario, run
+
+
+def test_flat_road_gives_no_motion_and_the_closed_form_static_deflection(fmu_paths):
+    r = run(Scenario(isolator="Damped", road="flat", duration=2.0), fmu_paths=fmu_paths)
+    acc = [c for c in r.columns[1:] if "_a" in c.split(".")[1]]
+    assert acc
+    assert max(np.abs(r.column(c)).max() for c in acc) < 1e-6
+    k_total = 4 * 2737.0
+    expected = (40.0 + 75.0) * 9.81 / k_total * 1000.0
+    assert r.summary["static_deflection_mm"] == pytest.approx(expected, rel=5e-3)
+    assert r.summary["max_stroke_mm"] < 1e-6
+
+
+def _deck_psd_at(result, f0, band=0.5):
+    from scipy.signal import welch
+    t = result.data[:, 0]
+    f, p = welch(result.column("Occupant.deck_az"), fs=1 / (t[1] - t[0]), nperseg=4096)
+    sel = (f > f0 - band) & (f < f0 + band)
+    return p[sel].mean()
+
+
+def test_swap_damping_lowers_the_deck_response_at_its_resonance(fmu_paths):
+    # Same variant and spring, only the damper changes: at the deck resonance
+    # f = sqrt(4k/m)/2pi the heavier damping must cut the deck's response.
+    k = 20000.0
+    f0 = np.sqrt(4 * k / 115.0) / (2 * np.pi)
+    common = {"Isolator.kz": k}
+    light = run(Scenario(isolator="Damped", duration=12.0, overrides=dict(common, **{"Isolator.cz": 50})),
+                fmu_paths=fmu_paths)
+    heavy = run(Scenario(isolator="Damped", duration=12.0, overrides=dict(common, **{"Isolator.cz": 1500})),
+                fmu_paths=fmu_paths)
+    assert _deck_psd_at(heavy, f0) < 0.5 * _deck_psd_at(light, f0)
+    # and every variant runs by changing only its name
+    assert light.summary["isolator"] == "Damped"
+
+
+@pytest.mark.parametrize("variant", ["WireRope", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling"])
+def test_each_variant_runs_with_only_its_name_changed(variant, fmu_paths):
+    r = run(Scenario(isolator=variant, duration=2.0), fmu_paths=fmu_paths)
+    s = r.summary
+    assert s["isolator"] == variant
+    assert np.isfinite(s["deck"]["aw_z"]) and s["deck"]["aw_z"] > 0
+    assert s["floor"]["aw_z"] == pytest.approx(s["floor"]["aw_z"])
+
+
+def test_gauss_seidel_and_jacobi_agree_within_coupling_error(fmu_paths):
+    gs = run(Scenario(duration=6.0), fmu_paths=fmu_paths).summary
+    ja = run(Scenario(duration=6.0, algorithm="jacobi"), fmu_paths=fmu_paths).summary
+    assert ja["deck"]["aw_z"] == pytest.approx(gs["deck"]["aw_z"], rel=0.02)
+    assert ja["floor"]["aw_z"] == pytest.approx(gs["floor"]["aw_z"], rel=0.02)
+
+
+def test_master_reuses_fmus_across_runs_after_reset(fmu_paths):
+    from orchestrator.master import Master
+    from orchestrator.system import default_system
+    first = run(Scenario(duration=1.0), fmu_paths=fmu_paths)
+    master = Master(default_system(), fmu_paths)
+    try:
+        a = run(Scenario(duration=1.0), fmu_paths=fmu_paths, master=master)
+        master.reset()
+        b = run(Scenario(duration=1.0), fmu_paths=fmu_paths, master=master)
+    finally:
+        master.free()
+    np.testing.assert_array_equal(a.data, b.data)
+    np.testing.assert_array_equal(a.data, first.data)
+
+
+def test_libcosim_runs_the_exported_ssp_like_our_jacobi(tmp_path, fmu_paths):
+    pytest.importorskip("libcosimpy")
+    from orchestrator.cmd_export import export
+    from orchestrator.interop import run_libcosim
+    from stretcher_fmi.comfort.evaluate import weighted_rms
+    duration, step = 6.0, 1e-3
+    ssp = export(Scenario(duration=duration), tmp_path / "sys.ssp")
+    ours = run(Scenario(duration=duration, algorithm="jacobi"), fmu_paths=fmu_paths)
+    theirs = run_libcosim(ssp, step, duration, ["Occupant.deck_az"])
+    a_ours = weighted_rms(ours.column("Occupant.deck_az"), 1 / step, "Wk")
+    a_theirs = weighted_rms(theirs["Occupant.deck_az"], 1 / step, "Wk")
+    assert a_theirs == pytest.approx(a_ours, rel=0.01)
