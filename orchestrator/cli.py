@@ -18,6 +18,11 @@ COMMAND_MODULES = [
     "orchestrator.cmd_params",
     "orchestrator.cmd_build",
     "orchestrator.cmd_export",
+    "orchestrator.cmd_rig",
+    "orchestrator.cmd_shock",
+    "orchestrator.cmd_optimize",
+    "orchestrator.cmd_identify",
+    "orchestrator.cmd_study",
 ]
 
 
@@ -70,5 +75,22 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+def console_main() -> None:
+    """Entry point of the console script.
+
+    Exits without interpreter finalisation once FMUs were loaded: pythonfmu 0.7's native
+    library intermittently corrupts the heap during interpreter shutdown (about 1 run in 30
+    aborts with 'corrupted double-linked list' after all output is written). Every result
+    file is already written atomically and closed at this point.
+    """
+    import os
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if "fmpy.fmi2" in sys.modules:
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console_main()

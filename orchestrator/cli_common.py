@@ -23,8 +23,9 @@ def positive_float(text: str) -> float:
 def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) -> None:
     g = p.add_argument_group("scenario")
     if isolator:
-        g.add_argument("--isolator", default="WireRope", metavar="NAME",
-                       help=f"isolator variant: {', '.join(ISOLATOR_VARIANTS)} (default WireRope)")
+        g.add_argument("--isolator", default=None, metavar="NAME",
+                       help=f"isolator variant: {', '.join(ISOLATOR_VARIANTS)} (default WireRope, "
+                            f"or the one in --system)")
     g.add_argument("--road", default="gravel", metavar="ROAD",
                    help=f"road: {ROAD_CHOICES} (default gravel = ISO 8608 class C at 40 km/h; "
                         f"asphalt = class B at 60 km/h)")
@@ -54,7 +55,10 @@ def parse_overrides(items: list[str]) -> dict:
 
 
 def scenario_from_args(args, isolator: str | None = None) -> Scenario:
-    return Scenario(isolator=isolator or getattr(args, "isolator", "WireRope"), road=args.road,
+    chosen = isolator or getattr(args, "isolator", None)
+    if chosen is None and not args.system:
+        chosen = "WireRope"
+    return Scenario(isolator=chosen, road=args.road,
                     speed_kmh=args.speed, duration=args.duration, step=args.step,
                     algorithm=args.algorithm, overrides=parse_overrides(args.set),
                     system_file=args.system)

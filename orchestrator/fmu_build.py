@@ -151,10 +151,13 @@ def _component_of(fmu: Path):
 
 
 def _unit_of(component, name: str) -> str:
-    for group in (component.INPUTS, component.OUTPUTS, component.STATES):
+    for group in (component.INPUTS, component.OUTPUTS):
         for port in group:
             if port.name == name:
                 return port.unit
+    for state in component.STATES:
+        if f"state.{state.name}" == name:
+            return state.unit
     for spec in component.parameter_specs():
         if spec.name == name:
             return spec.unit if spec.kind == "real" else ""

@@ -169,7 +169,9 @@ class FmuInstance:
         except Exception:
             pass
         try:
-            self.slave.freeInstance()
+            # fmi2FreeInstance only: fmpy's freeInstance also dlclose()s the library, and
+            # unloading pythonfmu's native library while the interpreter lives is unsafe.
+            self.slave.fmi2FreeInstance(self.slave.component)
         except Exception:
             pass
 

@@ -21,7 +21,7 @@ ROAD_CHOICES = "gravel, asphalt, flat, bump, pit, A..H or csv:PATH"
 
 @dataclass
 class Scenario:
-    isolator: str = "WireRope"
+    isolator: str | None = "WireRope"   # None with system_file: the system's own
     road: str = "gravel"
     speed_kmh: float | None = None        # None: the road preset's speed
     duration: float = 60.0
@@ -77,6 +77,8 @@ def load_system(scenario: Scenario) -> System:
     if scenario.system_file and scenario.isolator and "Isolator" in system.elements \
             and system.elements["Isolator"].source != scenario.isolator:
         system = swap_isolator(system, scenario.isolator)
+    if "Isolator" in system.elements:
+        scenario.isolator = system.elements["Isolator"].source
     return system
 
 

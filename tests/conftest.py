@@ -17,3 +17,19 @@ def run_cli(*args, timeout=600, cwd=None):
     env = dict(os.environ, MPLBACKEND="Agg")
     return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], capture_output=True,
                           text=True, timeout=timeout, cwd=cwd, env=env)
+
+
+_EXIT_STATUS = {}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS["status"] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    """Skip interpreter finalisation once FMUs were loaded in this process: pythonfmu 0.7's
+    native library intermittently corrupts the heap at shutdown (see orchestrator.cli)."""
+    if "fmpy.fmi2" in sys.modules and "status" in _EXIT_STATUS:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS["status"])

@@ -27,6 +27,7 @@ class FmiFailure(Exception):
 
 _MD_CACHE: dict = {}
 _EXTRACTED: dict = {}
+UNZIP_ROOT = None  # folder for the extracted FMUs (None: a new temporary folder each)
 
 
 def model_description(path):
@@ -38,10 +39,13 @@ def model_description(path):
 
 
 def extracted(path):
+    import tempfile
+
     from fmpy import extract
     path = str(path)
     if path not in _EXTRACTED:
-        _EXTRACTED[path] = extract(path)
+        target = tempfile.mkdtemp(prefix="fmu_", dir=UNZIP_ROOT) if UNZIP_ROOT else None
+        _EXTRACTED[path] = str(extract(path, target))
     return _EXTRACTED[path]
 
 
@@ -147,11 +151,14 @@ def _outputs(md):
 
 
 def run_job(job: dict) -> dict:
-    """Jobs for child processes: 'run' (a sequence) and 'fail' (actions of which one fails).
+    """Jobs for child processes: 'run' (a sequence) and 'fail' (actions of which one fails);
+    the FMU is extracted into job['unzip_root'] if given.
 
     The failed instance is deliberately not freed: pythonfmu 0.7 releases the Python slave
     once when it turns an exception into fmi2Fatal and again in fmi2FreeInstance, and two
     such releases in one process crash it (see tests/test_fmus.py)."""
+    global UNZIP_ROOT
+    UNZIP_ROOT = job.get("unzip_root", UNZIP_ROOT)
     fmu = job["fmu"]
     md = model_description(fmu)
     in_names = job.get("input_names", [])
@@ -159,7 +166,7 @@ def run_job(job: dict) -> dict:
     if job["kind"] == "run":
         rows = Host(fmu, "child").run(in_names, out_names, job["inputs"], job["h"],
                                       job.get("params"))
-        return {"rows": rows, "modules": _module_files(), "unzip_dir": str(extracted(fmu))}
+        return {"rows": rows, "modules": _module_files(), "unzip_dir": extracted(fmu)}
     host = Host(fmu, "failing")
     result = {"status": None, "messages": []}
     for action, arg in job["actions"]:  # the first failure is recorded; the rest still run
@@ -215,8 +222,13 @@ def main(argv):
     result = run_job(job)
     result["visible_before_load"] = visible
     result["blocked_loaded"] = sorted(n for n in sys.modules if n.split(".")[0] in set(block))
-    print(json.dumps(result))
+    print(json.dumps(result), flush=True)
 
 
 if __name__ == "__main__":
     main(sys.argv[1:])
+    # skip interpreter finalisation, as orchestrator.cli does: pythonfmu 0.7's native part
+    # can corrupt the heap at shutdown; everything under test has happened by now
+    import os
+    sys.stderr.flush()
+    os._exit(0)

@@ -13,8 +13,9 @@
 Failing FMI calls run in child processes (tests/fmu_host.py), one failure per process:
 pythonfmu 0.7 turns a Python exception into fmi2Fatal through a handler that releases the
 Python slave, its class and its log queue once more than it owns them, and again in
-fmi2FreeInstance; a second failure in the same process followed by fmi2FreeInstance (or a
-garbage collection) then crashes the interpreter (measured, see the lead's report).
+fmi2FreeInstance; two failed calls in one process followed by fmi2FreeInstance (or a garbage
+collection) then crash the interpreter with SIGSEGV (measured). In-process instances here use
+the already imported stretcher_fmi; the bare-host test runs the copy in the FMU resources.
 """
 from __future__ import annotations
 
@@ -28,7 +29,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmu_host import Host, model_description  # tests/ is on sys.path
+import fmu_host  # tests/ is on sys.path
+from fmu_host import Host, model_description
 from orchestrator.components import physics_classes
 from orchestrator.fmu_build import validate
 from stretcher_fmi import ports
@@ -38,6 +40,7 @@ HOST_SCRIPT = Path(__file__).with_name("fmu_host.py")
 ALL = ("Road", "Vehicle", "Rig", "Occupant", *VARIANTS)
 ISOLATORS = tuple(VARIANTS)
 FATAL_OR_ERROR = (3, 4)  # pythonfmu 0.7 reports every Python exception as fmi2Fatal (4)
+DISCARD = 2  # a failed step is logged and returned as fmi2Discard: the instance stays usable
 
 
 # ---- inputs: a sinusoid per port, velocities the exact derivative of their position ----------
@@ -100,15 +103,16 @@ class Reference:
 def assert_round_off(actual, expected, what):
     a, e = np.asarray(actual, float), np.asarray(expected, float)
     assert a.shape == e.shape, what
-    # relative 1e-12 of the value, or of the channel's largest value where it crosses zero
+    # 1e-12 relative to each channel's largest magnitude (channels cross zero)
     scale = np.abs(e).max(axis=0) if e.ndim > 1 else np.abs(e)
-    bad = ~(np.abs(a - e) <= 1e-12 * np.maximum(np.abs(e), scale))
+    bad = ~(np.abs(a - e) <= 1e-12 * scale)
     assert not bad.any(), f"{what}: {int(bad.sum())} values differ, first at {np.argwhere(bad)[0]}"
 
 
 @pytest.fixture(scope="session")
-def fmus(fmu_paths):
+def fmus(fmu_paths, tmp_path_factory):
     assert set(fmu_paths) == set(ALL) == set(physics_classes())
+    fmu_host.UNZIP_ROOT = str(tmp_path_factory.mktemp("unzipped"))  # pytest prunes it
     return fmu_paths
 
 
@@ -221,7 +225,7 @@ def test_fmu_matches_its_physics_class(fmus, name, params, h, n):
     got, want = run_in_process(host, cls, params, inputs, h)
     host.free()
     assert_round_off(got, want, name)
-    # the run is not trivial: outputs move (the Rig's along one axis only), and the isolators touch their limiter
+    # not trivial: outputs move (the Rig's along one axis only), isolators touch their limiter
     moving = np.ptp(want, axis=0) > 0
     assert moving.mean() > 0.3, f"{name}: only {moving.sum()} of {moving.size} outputs move"
     if name in VARIANTS:
@@ -248,16 +252,17 @@ def test_instances_in_one_process_are_independent(fmus):
         host.initialize(p, dict(zip(cls.input_names(), u[0])))
         refs.append(Reference(cls, p, u[0]))
     for k in range(n):
-        for j, (host, (cls, p, u)) in enumerate(zip(hosts, setups)):
+        for host, (cls, _, u) in zip(hosts, setups):
             host.set_real(cls.input_names(), u[k])
         for host in hosts:
             host.do_step(k * h, h)
-        for j, (host, (cls, p, u)) in enumerate(zip(hosts, setups)):
+        for j, (host, (cls, _, u)) in enumerate(zip(hosts, setups)):
             got[j].append(host.get_real(cls.output_names()))
             want[j].append(refs[j].step(k * h, h, u[k]))
     assert hosts[0].get_real(["kz"]) == [30000.0] and hosts[1].get_real(["kz"]) == [12000.0]
     bw = [f"state.bw{i}_z" for i in range(1, 5)]
-    assert hosts[0].get_real(bw) == refs[0].m.x[2::3] and hosts[1].get_real(bw) == refs[1].m.x[2::3]
+    for host, ref in zip(hosts[:2], refs[:2]):
+        assert host.get_real(bw) == ref.m.x[2::3]
     for host in hosts:
         host.free()
     for j in range(3):
@@ -275,7 +280,8 @@ STATEFUL = [
 ]
 
 
-@pytest.mark.parametrize("name, params", STATEFUL, ids=[f"{c[0]}-{i}" for i, c in enumerate(STATEFUL)])
+@pytest.mark.parametrize("name, params", STATEFUL,
+                         ids=[f"{c[0]}-{i}" for i, c in enumerate(STATEFUL)])
 def test_fmu_state_round_trips_exactly(fmus, name, params):
     """step K, save (and serialise), step N → Y1; restore, step N → Y1 exactly; perturb,
     deserialise, restore, step N → Y1 exactly."""
@@ -308,7 +314,8 @@ def test_fmu_state_round_trips_exactly(fmus, name, params):
     restored = host.call("fmi2DeSerializeFMUstate", lambda: host.fmu.deSerializeFMUstate(blob))
     host.call("fmi2SetFMUstate", lambda: host.fmu.setFMUstate(restored))
     y3 = advance(K, K + N)
-    host.call("fmi2FreeFMUstate", lambda: host.fmu.freeFMUstate(state))
+    for st in (state, restored):
+        host.call("fmi2FreeFMUstate", lambda: host.fmu.freeFMUstate(st))
     host.free()
     np.testing.assert_array_equal(y2, y1)
     np.testing.assert_array_equal(y3, y1)
@@ -320,7 +327,7 @@ def test_fmu_state_round_trips_exactly(fmus, name, params):
 
 
 # ---- failures come back as failed calls ----------------------------------------------------------
-def run_child(job, *flags, isolated=False, timeout=120):
+def run_child(job, *flags, isolated=False):
     cmd = [sys.executable] + (["-I", "-S"] if isolated else []) + [str(HOST_SCRIPT), *flags]
     return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=job.pop("cwd", None))
@@ -333,6 +340,7 @@ def finish(proc, job, timeout=120):
 
 
 def child(job, *flags, isolated=False):
+    job = dict(job, unzip_root=fmu_host.UNZIP_ROOT)
     return finish(run_child(dict(job), *flags, isolated=isolated), job)
 
 
@@ -366,7 +374,7 @@ def test_exception_in_do_step_is_a_failed_call(fmus, name, params, inputs, words
     r = child({"fmu": str(fmus[name]), "kind": "fail",
                "actions": [["init", {"params": params}], ["set", inputs],
                            ["step", [0.0, 1e-3]]]})
-    assert r["call"] == "fmi2DoStep" and r["status"] in FATAL_OR_ERROR
+    assert r["call"] == "fmi2DoStep" and r["status"] == DISCARD
     text = " ".join(r["messages"])
     assert all(w in text for w in words), text
     assert all(math.isfinite(v) for v in r["fresh_outputs"])  # the importer carries on
@@ -375,7 +383,7 @@ def test_exception_in_do_step_is_a_failed_call(fmus, name, params, inputs, words
 def test_do_step_before_initialisation_fails_cleanly(fmus):
     r = child({"fmu": str(fmus["Damped"]), "kind": "fail",
                "actions": [["step", [0.0, 1e-3]]]})
-    assert r["call"] == "fmi2DoStep" and r["status"] in FATAL_OR_ERROR
+    assert r["call"] == "fmi2DoStep" and r["status"] == DISCARD
     assert "called before initialisation" in " ".join(r["messages"])
 
 
@@ -417,6 +425,7 @@ def test_each_fmu_runs_without_this_package(fmus, tmp_path):
         work.mkdir()
         fmu = shutil.copy(fmus[name], work / f"{name}.fmu")
         jobs[name] = {"fmu": str(fmu), "kind": "run", "params": params, "h": h,
+                      "unzip_root": str(work),
                       "inputs": inputs, "input_names": cls.input_names(),
                       "output_names": cls.output_names()}
         procs[name] = run_child(dict(jobs[name], cwd=str(work)), *flags, isolated=True)

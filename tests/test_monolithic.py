@@ -98,7 +98,9 @@ def test_free_decay_of_the_deck_is_a_damped_sdof():
     ref = z0 * np.exp(-zeta * wn * t) * (np.cos(wd * t)
                                           + zeta / math.sqrt(1.0 - zeta * zeta) * np.sin(wd * t))
     assert np.abs(sig["Occupant.deck_z"] - ref).max() < 1e-3 * z0
-    assert np.abs(sig["Occupant.deck_pitch"]).max() < 1e-9  # heave does not couple
+    # heave does not couple into pitch; what remains is the floor's tilt under the reaction
+    # (66 N·m on a pitch stiffness of ~1e9 N·m/rad)
+    assert np.abs(sig["Occupant.deck_pitch"]).max() < 1e-6
 
 
 def test_fast_rhs_equals_component_rhs_including_lift_off():

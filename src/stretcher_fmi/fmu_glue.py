@@ -168,22 +168,27 @@ class ComponentSlave(Fmi2Slave):
             self._fail("fmi2ExitInitializationMode", exc)
 
     def do_step(self, current_time, step_size):
+        """A failed step is logged and returned as fmi2Discard (do_step -> False) rather than
+        raised: the instance stays usable and the master reports the logged message."""
         if not self._initialized:
-            self._fail("fmi2DoStep", SimulationError("called before initialisation"))
+            return self._discard("fmi2DoStep", "called before initialisation")
         try:
             u = self._r[self._i0:self._o0]
             self.model.do_step(current_time, step_size, u)
-            self._time = current_time + step_size
-            y = self.model.outputs(self._time, self.model.extrapolated_inputs(u))
-            self._r[self._o0:self._o1] = y
-            self._stale = False
+            y = self.model.outputs(current_time + step_size, self.model.extrapolated_inputs(u))
         except Exception as exc:
-            self._fail("fmi2DoStep", exc)
-        for value in y:
-            if not math.isfinite(value):
-                self._fail("fmi2DoStep", SimulationError(
-                    f"non-finite output at t={self._time:.6g} s; try a smaller step"))
+            return self._discard("fmi2DoStep", f"{type(exc).__name__}: {exc}")
+        if not math.isfinite(math.fsum(y)):
+            return self._discard("fmi2DoStep", f"non-finite output at t={current_time + step_size:.6g} s; "
+                                               f"try a smaller step")
+        self._time = current_time + step_size
+        self._r[self._o0:self._o1] = y
+        self._stale = False
         return True
+
+    def _discard(self, call, message):
+        self.log(f"{self.instance_name} ({type(self.model).__name__}) {call}: {message}", Fmi2Status.error)
+        return False
 
     def reset(self):
         """fmi2Reset: back to the state after instantiation (parameters keep their values)."""
@@ -197,10 +202,12 @@ class ComponentSlave(Fmi2Slave):
     def _get_fmu_state(self):
         m = self.model
         state = {"r": list(self._r), "time": self._time, "init": self._initialized,
-                 "x": list(m.x)}
+                 "x": list(m.x), "p": dict(m.p)}
         for name in self._MEMORY:
             value = getattr(m, name, None)
             state[name] = list(value) if isinstance(value, (list, tuple)) else value
+        if getattr(m, "_u_ref", None) is not None:  # the Vehicle's static force reference
+            state["_u_ref"] = list(m._u_ref)
         extra = m.extra_state() if hasattr(m, "extra_state") else None
         if extra is not None:
             state["extra"] = extra
@@ -211,9 +218,14 @@ class ComponentSlave(Fmi2Slave):
         self._r = list(state["r"])
         self._time = state["time"]
         self._initialized = state["init"]
+        if state.get("p") is not None and state["p"] != m.p:
+            m.p = dict(state["p"])
+            m.setup()
         m.x = list(state["x"])
         for name in self._MEMORY:
             setattr(m, name, state.get(name))
+        if "_u_ref" in state and hasattr(m, "_set_reference"):
+            m._set_reference(state["_u_ref"])
         if "extra" in state:
             m.set_extra_state(state["extra"])
         self._stale = False
@@ -221,6 +233,13 @@ class ComponentSlave(Fmi2Slave):
     def _fail(self, call, exc):
         msg = f"{self.instance_name} ({type(self.model).__name__}) {call}: {exc}"
         self.log(msg, Fmi2Status.error)
+        # pythonfmu 0.7 releases the slave, its class and its log queue once when it turns
+        # an exception into fmi2Fatal, and again in fmi2FreeInstance: a second failure in the
+        # process then crashes the importer. One extra reference each keeps them valid (a
+        # small leak per failed call, never a crash).
+        import ctypes
+        for obj in (self, type(self), self._get_log_queue()):
+            ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
         raise exc
 
 

@@ -31,7 +31,6 @@ Not part of any FMU (imports scipy; excluded in orchestrator.fmu_build).
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
