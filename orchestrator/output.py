@@ -57,7 +57,8 @@ def write_csv(path: Path, columns: list[str], data: np.ndarray) -> Path:
 
 def write_figure(path: Path, fig) -> Path:
     def write(p):
-        fig.savefig(p, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
+        with open(p, "wb") as fh:
+            fig.savefig(fh, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
     out = _atomic(path, write)
     import matplotlib.pyplot as plt
     plt.close(fig)
