@@ -21,6 +21,19 @@ from .errors import InputError
 DEFAULT_MOUNTS = ((0.95, 0.275), (0.95, -0.275), (-0.95, 0.275), (-0.95, -0.275))
 
 
+def mount_layout_params():
+    """The mount layout parameters (`mount{i}_dx`, `mount{i}_dy`), one set shared by Vehicle,
+    Isolator and Occupant."""
+    from .component import Param
+    out = []
+    for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, start=1):
+        out.append(Param(f"mount{i}_dx", dx, "m", -3.0, 3.0,
+                         f"mount {i} position forward of the stretcher centre"))
+        out.append(Param(f"mount{i}_dy", dy, "m", -1.5, 1.5,
+                         f"mount {i} position left of the stretcher centre"))
+    return out
+
+
 def static_mount_loads(mount_dx, mount_dy, total_mass, cg_dx=0.0, cg_dy=0.0, g=9.81):
     """Vertical load (N, upward on the supported body) each mount carries at rest.
 

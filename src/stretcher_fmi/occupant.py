@@ -49,7 +49,7 @@ import numpy as np
 from . import ports
 from .component import Component, Param, Port, State
 from .errors import ParameterError
-from .layout import DEFAULT_MOUNTS, LinearSteppingMixin, static_mount_loads
+from .layout import DEFAULT_MOUNTS, LinearSteppingMixin, mount_layout_params, static_mount_loads
 
 N = ports.N_MOUNTS
 _FORCES = ports.mount_forces("force")
@@ -61,16 +61,6 @@ _Q = ["deck_x", "deck_y", "deck_z", "deck_roll", "deck_pitch", "head_z", "torso_
       "legs_z", "torso_x"]
 _QU = ["m", "m", "m", "rad", "rad", "m", "m", "m", "m"]
 NQ = len(_Q)
-
-
-def _mount_params():
-    out = []
-    for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, start=1):
-        out.append(Param(f"mount{i}_dx", dx, "m", -3.0, 3.0,
-                         f"mount {i} position forward of the stretcher centre"))
-        out.append(Param(f"mount{i}_dy", dy, "m", -1.5, 1.5,
-                         f"mount {i} position left of the stretcher centre"))
-    return out
 
 
 def _seg_params(name, fn, zeta, what):
@@ -118,7 +108,7 @@ class Occupant(LinearSteppingMixin, Component):
         *_seg_params("torso", 3.8, 0.45, "torso-pelvis vertical"),
         *_seg_params("legs", 4.5, 0.45, "legs"),
         *_seg_params("torso_x", 1.5, 0.40, "torso-pelvis fore-aft"),
-        *_mount_params(),
+        *mount_layout_params(),
         Param("mount_dz", 0.0, "m", -0.5, 0.5, "mount attachment height above the deck plane"),
         Param("g", 9.81, "m/s2", 0.0, 20.0, "gravity"),
     )

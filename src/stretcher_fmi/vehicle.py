@@ -53,23 +53,13 @@ import numpy as np
 
 from . import ports
 from .component import Component, Param, Port, State
-from .layout import DEFAULT_MOUNTS, LinearSteppingMixin, probe_affine
+from .layout import DEFAULT_MOUNTS, LinearSteppingMixin, mount_layout_params, probe_affine
 
 N = ports.N_MOUNTS
 _ROAD = ports.road_outputs()
 _FORCES = ports.mount_forces(style="vehicle")
 _MOTION = ports.mount_motion("mount", accel=True)
 _BODY = ["body_z", "body_roll", "body_pitch", "body_vz", "body_az"]
-
-
-def _mount_params():
-    out = []
-    for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, start=1):
-        out.append(Param(f"mount{i}_dx", dx, "m", -3.0, 3.0,
-                         f"mount {i} position forward of the stretcher centre"))
-        out.append(Param(f"mount{i}_dy", dy, "m", -1.5, 1.5,
-                         f"mount {i} position left of the stretcher centre"))
-    return out
 
 
 def _unit(name: str) -> str:
@@ -116,7 +106,7 @@ class Vehicle(LinearSteppingMixin, Component):
         Param("stretcher_y", 0.0, "m", -3.0, 3.0, "stretcher centre left of the body CG"),
         Param("floor_z", -0.3, "m", -3.0, 3.0,
               "floor (mount plane) height above the body CG"),
-        *_mount_params(),
+        *mount_layout_params(),
         Param("g", 9.81, "m/s2", 0.0, 20.0, "gravity (static tyre loads for lift-off)"),
     ])
     INPUTS = tuple(Port(n, _unit(n), "road elevation (rate) under the wheel, or prescribed "

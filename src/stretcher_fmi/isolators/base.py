@@ -33,7 +33,7 @@ from dataclasses import replace
 from .. import ports
 from ..component import Component, Param, Port
 from ..errors import ParameterError
-from ..layout import DEFAULT_MOUNTS
+from ..layout import mount_layout_params
 from .elements import limiter_force
 
 G = 9.81
@@ -97,9 +97,7 @@ def common_params(**defaults) -> tuple[Param, ...]:
         Param("splay", 0, "", 0, 1, "1: right-hand mounts (mount_dy < 0) use -orient_roll",
               "boolean"),
     ]
-    for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, 1):  # used here only to find the right side
-        ps += [Param(f"mount{i}_dx", dx, "m", -3.0, 3.0, f"mount {i} x from stretcher centre"),
-               Param(f"mount{i}_dy", dy, "m", -1.5, 1.5, f"mount {i} y from stretcher centre")]
+    ps += mount_layout_params()  # used here only to find the right-hand side (splay)
     for i in range(1, N + 1):
         ps.append(Param(f"static_load{i}", STATIC_LOAD, "N", 0.0, 1e5,
                         f"vertical load carried by mount {i} at rest"))
