@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 # Command modules, in the order `--help` lists them.
@@ -27,6 +28,12 @@ COMMAND_MODULES = [
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # take "--step -1e-3" as a (negative) value, not as an unknown option, so that the
+        # range check names the problem; argparse's own pattern misses exponents
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
     def error(self, message):  # argparse's own usage errors: one line, exit 2
         self.exit(2, f"stretcher-fmi: error: {message}\n")
 

@@ -26,34 +26,127 @@ def register(sub) -> None:
     p.set_defaults(func=main)
 
 
-def _run_one(scenario):
+NOT_RUN = "not run: interrupted before it started"
+
+
+def _run_one(label, scenario, observers=()):
+    """(label, RunResult, None) or (label, None, reason): never raises an Exception."""
     from .scenario import run
     try:
-        return scenario.isolator, run(scenario), None
+        return label, run(scenario, observers=observers), None
     except StretcherError as exc:
-        return scenario.isolator, None, exc.one_line()
+        return label, None, exc.one_line()
+    except Exception as exc:  # a bug, not the user's input: still only this candidate's loss
+        return label, None, " ".join(f"internal error: {type(exc).__name__}: {exc}".split())
+
+
+def sweep(cases: dict, jobs: int = 1, progress=None, isolate: bool = True,
+          observers: dict | None = None, timeout: float | None = None) -> dict:
+    """Run labelled scenarios: label -> RunResult, or the one-line reason it failed.
+
+    A failing candidate (bad input, FMU error, divergence, an unexpected exception) is
+    recorded and the others go on. isolate=True runs each candidate in its own forked
+    process (at most `jobs` at once), so even a native crash or a hang (`timeout` s) costs
+    only that candidate; isolate=False runs them here, one after the other. Results come
+    in the order of `cases` and equal individual `scenario.run` calls. Ctrl-C: running
+    candidates stop at their next step (partial results), the others are NOT_RUN.
+    observers: label -> extra observers for that candidate (orchestrator.faults).
+    """
+    from .faults import deferred_interrupt
+    from .fmu_build import ensure_fmus
+    if jobs < 1:
+        raise InputError(f"jobs must be at least 1, got {jobs}")
+    from . import master
+    for path in ensure_fmus().values():  # build and unpack once here, not in every worker
+        master.model_description(path)
+        if isolate and hasattr(master, "_extract"):
+            master._extract(path)
+    observers = observers or {}
+    results: dict = {}
+    with deferred_interrupt() as interrupt:
+        if isolate:
+            _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, results)
+        else:
+            for label, sc in cases.items():
+                if interrupt.pending:
+                    break
+                _, res, err = _run_one(label, sc, observers.get(label, ()))
+                results[label] = res if res is not None else err
+                if progress:
+                    progress(label)
+                if res is not None and res.partial:
+                    break
+    return {label: results.get(label, NOT_RUN) for label in cases}
+
+
+def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, results):
+    import multiprocessing as mp
+    import os
+    import signal
+    import time
+    from multiprocessing.connection import wait
+    ctx = mp.get_context("fork")
+    todo = list(cases.items())
+    running = {}  # sentinel -> (label, process, connection, start time)
+
+    def child(conn, label, sc, obs):
+        try:
+            conn.send(_run_one(label, sc, obs))
+        finally:
+            conn.close()
+            os._exit(0)  # no interpreter finalisation (pythonfmu, see orchestrator.cli)
+
+    def done(label, proc, outcome):
+        proc.join(5)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+        results[label] = outcome
+        if progress:
+            progress(label)
+
+    forwarded = False
+    while todo or running:
+        while todo and len(running) < jobs and not interrupt.pending:
+            label, sc = todo.pop(0)
+            recv, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=child, args=(send, label, sc, observers.get(label, ())),
+                               daemon=True)
+            proc.start()
+            send.close()
+            running[proc.sentinel] = (label, proc, recv, time.monotonic())
+        if interrupt.pending and not forwarded:
+            forwarded = True  # the children stop at their next step with partial results
+            for _, proc, _, _ in running.values():
+                os.kill(proc.pid, signal.SIGINT)
+            todo.clear()
+        if not running:
+            break
+        ready = set(wait([r[2] for r in running.values()] + list(running), timeout=0.2))
+        now = time.monotonic()
+        for sentinel, (label, proc, recv, t0) in list(running.items()):
+            if recv in ready or sentinel in ready:
+                try:
+                    _, res, err = recv.recv()
+                    outcome = res if res is not None else err
+                except (EOFError, OSError):
+                    proc.join(5)
+                    code = proc.exitcode
+                    why = f"signal {signal.Signals(-code).name}" if code and code < 0 else f"exit code {code}"
+                    outcome = f"worker process died ({why}) while running this candidate"
+            elif timeout is not None and now - t0 > timeout:
+                proc.kill()
+                outcome = f"timed out after {timeout:g} s"
+            else:
+                continue
+            recv.close()
+            del running[sentinel]
+            done(label, proc, outcome)
 
 
 def run_variants(scenarios: list, jobs: int = 1, progress=None) -> dict:
-    """variant -> RunResult or error string. Failures do not stop the others."""
-    from .fmu_build import ensure_fmus
-    ensure_fmus()  # build once in the parent, not in every worker
-    results = {}
-    if jobs > 1 and len(scenarios) > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork")) as pool:
-            for name, res, err in pool.map(_run_one, scenarios):
-                results[name] = res if res is not None else err
-                if progress:
-                    progress(name)
-    else:
-        for sc in scenarios:
-            name, res, err = _run_one(sc)
-            results[name] = res if res is not None else err
-            if progress:
-                progress(name)
-    return results
+    """variant -> RunResult or error string. Failures do not stop the others (`sweep`)."""
+    return sweep({sc.isolator: sc for sc in scenarios}, jobs, progress)
 
 
 def main(args) -> int:
@@ -81,19 +174,21 @@ def main(args) -> int:
         bar.close()
     ok = {n: r for n, r in results.items() if not isinstance(r, str)}
     failed = {n: r for n, r in results.items() if isinstance(r, str)}
+    partial = any(r.partial for r in ok.values()) or NOT_RUN in failed.values()  # Ctrl-C
     out.mkdir(parents=True, exist_ok=True)
     report = {"scenario": {"road": args.road, "speed_kmh": args.speed, "duration_s": args.duration,
                            "step_s": args.step},
               "variants": {n: r.summary for n, r in ok.items()},
-              "failed": failed}
+              "failed": failed, "partial": partial}
     write_json(out / "compare.json", report)
     if ok:
         plots.compare_plots(ok, out)
         first = next(iter(ok.values()))
         import numpy as np
         cols = ["time", "floor_az"] + [f"deck_az_{n}" for n in ok]
-        data = np.column_stack([first.data[:, 0], first.column("Vehicle.floor_az")]
-                               + [r.column("Occupant.deck_az") for r in ok.values()])
+        n = min(len(r.data) for r in ok.values())  # interrupted runs may be shorter
+        data = np.column_stack([first.data[:n, 0], first.column("Vehicle.floor_az")[:n]]
+                               + [r.column("Occupant.deck_az")[:n] for r in ok.values()])
         write_csv(out / "compare.csv", cols, data)
     if args.json:
         print(to_json(report))
@@ -106,4 +201,4 @@ def main(args) -> int:
         for n, err in failed.items():
             print(f"{n}: FAILED: {err}")
         print(f"results in {out}/")
-    return 1 if failed else 0
+    return 130 if partial else 1 if failed else 0

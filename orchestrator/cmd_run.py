@@ -65,4 +65,7 @@ def main(args) -> int:
         print(to_json(result.summary))
     else:
         print_summary(result.summary, out)
+    if result.partial:
+        print(f"stretcher-fmi run: interrupted after {result.summary['duration_s']:g} s simulated; "
+              f"results so far kept in {out}/ (marked partial)", file=sys.stderr)
     return 130 if result.partial else 0

@@ -6,7 +6,12 @@ observers (recording, divergence guard). Time is start + k·h with integer k.
 
 Per step and FMU there is one batched fmi2SetReal and one fmi2GetReal on preallocated numpy
 buffers, called through fmpy's raw ctypes functions (fmpy's list-based getReal/setReal
-spends most of its time converting lists, DESIGN.md section 6).
+spends most of its time converting lists, DESIGN.md section 6). Every instance's output
+buffer is a view into one vector Y of all connected outputs, so a destination's inputs are
+one ``Y.take(idx, out=in_buf)`` (plus an in-place sign change for factor −1 connections), or
+no copy at all when they are a contiguous block of Y (the Occupant's forces); observers read
+Y directly. Inputs and outputs are ordered by value reference, so the FMU glue can treat
+them as slices (fmu_glue.ComponentSlave.set_real / get_real).
 
 Gauss-Seidel order, from the connection graph: FMUs whose connected outputs depend on
 connected inputs (direct feedthrough: the isolator's forces) are evaluated after their
@@ -18,6 +23,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import re
 import tempfile
 from dataclasses import dataclass
@@ -48,6 +54,26 @@ def _extract(fmu_path: Path) -> str:
     if key not in _EXTRACTED:
         _EXTRACTED[key] = extract(key, tempfile.mkdtemp(prefix="sfmi_"))
     return _EXTRACTED[key]
+
+
+def _gil_held(slave, names):
+    """The FMU's per-step functions, called without releasing the GIL.
+
+    fmpy loads the library with ctypes.CDLL, whose calls release the GIL; a Python FMU
+    (pythonfmu) takes it straight back to run its Python code, so every call pays a GIL hand
+    over for nothing. The same functions of the same loaded library through ctypes.PyDLL
+    (same handle, same argument types) keep it. Falls back to fmpy's functions."""
+    raw = slave._functions
+    try:
+        lib = ctypes.PyDLL(None, handle=slave.dll._handle)
+        out = []
+        for name in names:
+            f = getattr(lib, name)
+            f.argtypes, f.restype = raw[name].argtypes, raw[name].restype
+            out.append(f)
+        return tuple(out)
+    except (AttributeError, OSError, KeyError):  # pragma: no cover - unusual fmpy/library
+        return tuple(raw[name] for name in names)
 
 
 class FmuInstance:
@@ -82,11 +108,9 @@ class FmuInstance:
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=name)
         self._call("fmi2Instantiate", lambda: self.slave.instantiate(callbacks=self._callbacks, loggingOn=True))
-        raw = self.slave._functions
         self._c = self.slave.component
-        self._do_step = raw["fmi2DoStep"]
-        self._get_real = raw["fmi2GetReal"]
-        self._set_real = raw["fmi2SetReal"]
+        self._do_step, self._get_real, self._set_real = _gil_held(
+            self.slave, ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal"))
         self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
         self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
         self.dependencies = {u.variable.name: {d.name for d in (u.dependencies or [])}
@@ -94,27 +118,42 @@ class FmuInstance:
         self.configure([], [])
 
     # ---- buffers ----------------------------------------------------------------------
-    def configure(self, in_names: list[str], out_names: list[str]) -> None:
+    def configure(self, in_names: list[str], out_names: list[str], out_buf=None) -> None:
+        """Set the connected inputs and requested outputs (each in value-reference order).
+
+        out_buf: a float64 view to use as the output buffer (the master's Y block)."""
         for n in list(in_names) + list(out_names):
             if n not in self.variables:
                 raise InputError(f"{self.name} ({self.path.stem}) has no variable '{n}'")
-        self.in_names, self.out_names = list(in_names), list(out_names)
+        vref = lambda n: self.variables[n].valueReference  # noqa: E731
+        self.in_names = sorted(dict.fromkeys(in_names), key=vref)
+        self.out_names = sorted(dict.fromkeys(out_names), key=vref)
         self.in_index = {n: k for k, n in enumerate(self.in_names)}
         self.out_index = {n: k for k, n in enumerate(self.out_names)}
-        self.in_vr = (ctypes.c_uint * max(1, len(in_names)))(*[self.variables[n].valueReference for n in in_names])
-        self.out_vr = (ctypes.c_uint * max(1, len(out_names)))(*[self.variables[n].valueReference for n in out_names])
-        self.in_buf = np.zeros(len(in_names))
-        self.out_buf = np.zeros(len(out_names))
-        self._in_ptr = self.in_buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self.in_vr = (ctypes.c_uint * max(1, len(self.in_names)))(*[vref(n) for n in self.in_names])
+        self.out_vr = (ctypes.c_uint * max(1, len(self.out_names)))(*[vref(n) for n in self.out_names])
+        self.out_buf = np.zeros(len(self.out_names)) if out_buf is None else out_buf
+        self._n_in, self._n_out = len(self.in_names), len(self.out_names)
         self._out_ptr = self.out_buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        self._n_in, self._n_out = len(in_names), len(out_names)
-        self.pulls: list[tuple] = []   # (source instance, src idx, dst idx, factors)
+        self.set_input_buffer(np.zeros(len(self.in_names)))
+        self.sources_of: set[str] = set()
+        self._take = None          # (Y.take, index array) or None: nothing to copy
+        self._scale: list = []     # (view of in_buf, factor) for factors other than 1
+
+    def set_input_buffer(self, buf) -> None:
+        self.in_buf = buf
+        self._in_ptr = buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
     def pull(self) -> None:
-        """Copy connected source outputs into the input buffer."""
-        buf = self.in_buf
-        for src, sidx, didx, fac in self.pulls:
-            buf[didx] = src.out_buf[sidx] * fac
+        """Copy connected source outputs (from the master's Y) into the input buffer."""
+        if self._take is not None:
+            take, idx = self._take
+            take(idx, out=self.in_buf)
+            for view, fac in self._scale:
+                if fac == -1.0:
+                    np.negative(view, out=view)
+                else:
+                    np.multiply(view, fac, out=view)
 
     def set_inputs(self, t: float) -> None:
         if self._n_in:
@@ -142,7 +181,7 @@ class FmuInstance:
             setter = {"Real": self.slave.setReal, "Integer": self.slave.setInteger,
                       "Boolean": self.slave.setBoolean, "String": self.slave.setString}[var.type]
             if var.type == "String":
-                value = str(value).encode() if not isinstance(value, bytes) else value
+                value = value.decode() if isinstance(value, bytes) else str(value)  # fmpy encodes
                 self._call("fmi2SetString", lambda: self.slave.setString([var.valueReference], [value]))
                 continue
             try:
@@ -246,30 +285,41 @@ _POSITION = re.compile(r"^((mount|top|base)\d+_[xyz]|defl\d+_[xyz]|wheel_\w+_z|b
 
 
 class DivergenceGuard(Observer):
-    """Stops a run whose signals go non-finite or run away, naming the signal."""
+    """Stops a run whose signals go non-finite or run away, naming the signal.
+
+    Every `every` steps it checks all of the master's Y at once (three numpy calls on
+    preallocated buffers); only a failing check looks for the signal to name."""
 
     def __init__(self, every: int = 10, position_limit: float = 2.0, value_limit: float = 1e7):
         self.every, self.position_limit, self.value_limit = every, position_limit, value_limit
 
     def start(self, master):
-        self._limits = []
+        lim = np.full(master.Y.shape, self.value_limit)
+        self._names = [""] * len(master.Y)
         for inst in master.instances:
-            lim = np.array([self.position_limit if _POSITION.search(n) else self.value_limit
-                            for n in inst.out_names])
-            self._limits.append((inst, lim))
+            off = master.y_offset[inst.name]
+            for k, n in enumerate(inst.out_names):
+                self._names[off + k] = (inst, n)
+                if _POSITION.search(n):
+                    lim[off + k] = self.position_limit
+        self._lim = lim
+        self._abs = np.empty_like(lim)
+        self._ok = np.empty(lim.shape, dtype=bool)
 
     def sample(self, k, t, master):
         if k % self.every:
             return
-        for inst, lim in self._limits:
-            buf = inst.out_buf
-            if not (np.abs(buf) <= lim).all():
-                bad = int(np.argmax(~(np.abs(buf) <= lim)))
-                value = buf[bad]
-                what = "non-finite" if not math.isfinite(value) else f"runaway ({value:.3g})"
-                raise DivergenceError(
-                    f"{inst.out_names[bad]} is {what}; the step {master.h:g} s may be too large "
-                    f"for stability, try a smaller --step", component=inst.name, call="fmi2DoStep", time=t)
+        Y = master.Y
+        np.abs(Y, out=self._abs)
+        np.less_equal(self._abs, self._lim, out=self._ok)  # False for NaN as well
+        if not self._ok.all():
+            bad = int(np.argmin(self._ok))
+            inst, name = self._names[bad]
+            value = Y[bad]
+            what = "non-finite" if not math.isfinite(value) else f"runaway ({value:.3g})"
+            raise DivergenceError(
+                f"{name} is {what}; the step {master.h:g} s may be too large "
+                f"for stability, try a smaller --step", component=inst.name, call="fmi2DoStep", time=t)
 
 
 @dataclass
@@ -283,47 +333,85 @@ class Signal:
 
 
 class Recorder(Observer):
-    """Records signals every `every` steps into chunks (no per-sample Python objects)."""
+    """Records signals every `every` steps into preallocated numpy rows (no per-sample
+    Python objects): one ``Y.take`` per sample into a chunk of rows.
 
-    def __init__(self, signals: list[str], interval: float | None = None, chunk: int = 8192):
+    Long recordings stream to disk: with ``spill`` True, or "auto" (default) and a recording
+    larger than ``spill_bytes``, every full chunk goes into a column-major np.memmap in a
+    temporary file (unlinked at once; the mapping lives as long as the data), and ``data()``
+    returns a read-only (n, columns) view of it, whose columns are contiguous on disk, so a
+    comfort evaluation reading one column pages in only that column.
+    """
+
+    def __init__(self, signals: list[str], interval: float | None = None, chunk: int = 8192,
+                 spill: bool | str = "auto", spill_bytes: float = 64e6, spill_dir=None):
         self.signals = [Signal(*s.split(".", 1)) for s in signals]
         self.interval = interval
         self.chunk = chunk
+        self.spill, self.spill_bytes, self.spill_dir = spill, spill_bytes, spill_dir
 
     def start(self, master):
         h = master.h
         self.every = max(1, int(round((self.interval or h) / h)))
-        self._sources = []
-        for s in self.signals:
-            inst = master.by_name[s.instance]
-            self._sources.append((inst.out_buf, inst.out_index[s.variable]))
-        self._groups = {}
-        for col, (buf, idx) in enumerate(self._sources):
-            self._groups.setdefault(id(buf), (buf, [], []))
-            self._groups[id(buf)][1].append(idx)
-            self._groups[id(buf)][2].append(col + 1)
-        self._groups = [(buf, np.array(si), np.array(ci)) for buf, si, ci in self._groups.values()]
-        self._chunks: list[np.ndarray] = []
-        self._cur = np.empty((self.chunk, len(self.signals) + 1))
-        self._n = 0
+        self._idx = np.array([master.y_offset[s.instance] + master.by_name[s.instance].out_index[s.variable]
+                              for s in self.signals], dtype=np.intp)
+        self._take = master.Y.take
+        n_steps = int(round((master.stop_time - master.start_time) / h))
+        self._capacity = n_steps // self.every + 1
+        ncol = len(self.signals) + 1
+        spill = self.spill is True or (self.spill == "auto" and
+                                       self._capacity * ncol * 8 > self.spill_bytes)
+        self._disk = self._open_disk(ncol) if spill else None
+        rows = self.chunk if spill else self._capacity
+        self._store = None if spill else np.empty((rows, ncol))
+        self._cur = np.empty((rows, ncol)) if spill else self._store
+        self._vals = self._cur[:, 1:]
+        self._n = 0      # rows in the current chunk
+        self._done = 0   # rows already on disk
         self.sample(0, master.start_time, master, force=True)
+
+    def _open_disk(self, ncol):
+        fd, name = tempfile.mkstemp(prefix="sfmi_rec_", suffix=".f64", dir=self.spill_dir)
+        os.close(fd)
+        try:
+            mm = np.memmap(name, dtype=np.float64, mode="w+", shape=(ncol, self._capacity))
+        finally:
+            os.unlink(name)  # the mapping keeps the data; nothing is left behind on disk
+        return mm
 
     def sample(self, k, t, master, force=False):
         if k % self.every and not force:
             return
-        row = self._cur[self._n]
-        row[0] = t
-        for buf, si, ci in self._groups:
-            row[ci] = buf[si]
-        self._n += 1
-        if self._n == self.chunk:
-            self._chunks.append(self._cur)
-            self._cur = np.empty_like(self._cur)
-            self._n = 0
+        n = self._n
+        if n == len(self._cur):  # only when spilling (in memory the store has every row)
+            self._flush()
+            n = 0
+        self._cur[n, 0] = t
+        self._take(self._idx, out=self._vals[n])
+        self._n = n + 1
+
+    def _flush(self):
+        a = self._done
+        self._disk[:, a:a + self._n] = self._cur[:self._n].T
+        self._done += self._n
+        self._n = 0
+
+    def finish(self, master):
+        if self._disk is not None and self._n:
+            self._flush()
+            self._disk.flush()
 
     def data(self) -> np.ndarray:
-        parts = self._chunks + [self._cur[:self._n]]
-        return np.concatenate(parts) if parts else np.empty((0, len(self.signals) + 1))
+        ncol = len(self.signals) + 1
+        if not hasattr(self, "_cur"):
+            return np.empty((0, ncol))
+        if self._disk is None:
+            return self._store[:self._n]
+        if self._n:  # an interrupted run: the rows still in memory
+            self._flush()
+        view = self._disk[:, :self._done].T
+        view.flags.writeable = False
+        return view
 
     @property
     def columns(self) -> list[str]:
@@ -380,20 +468,48 @@ class Master:
                 outs[src.name].append(c.start_connector)
         for name, extra in self.extra_outputs.items():
             outs[name] += [v for v in extra if v not in outs[name]]
+        # one vector Y of every instance's outputs; each out_buf is a view of its block
+        sizes = [len(set(outs[i.name])) for i in self.instances]
+        self.Y = np.zeros(max(1, sum(sizes)))
+        self.y_offset: dict[str, int] = {}
+        off = 0
+        for inst, n in zip(self.instances, sizes):
+            inst.configure(ins[inst.name], outs[inst.name], self.Y[off:off + n])
+            self.y_offset[inst.name] = off
+            off += n
         for inst in self.instances:
-            inst.configure(ins[inst.name], outs[inst.name])
-        for inst in self.instances:
-            groups: dict[str, tuple] = {}
+            idx = np.zeros(inst._n_in, dtype=np.intp)
+            fac = np.ones(inst._n_in)
             for c in self.system.connections:
                 if c.end_element != inst.name:
                     continue
                 src = self.by_name[c.start_element]
-                g = groups.setdefault(src.name, (src, [], [], []))
-                g[1].append(src.out_index[c.start_connector])
-                g[2].append(inst.in_index[c.end_connector])
-                g[3].append(c.factor)
-            inst.pulls = [(s, np.array(a), np.array(b), np.array(f)) for s, a, b, f in groups.values()]
+                k = inst.in_index[c.end_connector]
+                idx[k] = self.y_offset[src.name] + src.out_index[c.start_connector]
+                fac[k] = c.factor
+                inst.sources_of.add(src.name)
+            self._plan_pull(inst, idx, fac)
         self._order()
+
+    def _plan_pull(self, inst: FmuInstance, idx, fac) -> None:
+        """How `inst.pull` fills its inputs: nothing (no inputs), no copy (the inputs are a
+        contiguous block of Y with factor 1: the input buffer is that view of Y), or one
+        take from Y plus an in-place scaling of each run of equal factors other than 1."""
+        n = len(idx)
+        if n == 0:
+            return
+        if (fac == 1.0).all() and (np.diff(idx) == 1).all():
+            inst.set_input_buffer(self.Y[idx[0]:idx[0] + n])
+            return
+        inst._take = (self.Y.take, idx)
+        k = 0
+        while k < n:
+            j = k
+            while j + 1 < n and fac[j + 1] == fac[k]:
+                j += 1
+            if fac[k] != 1.0:
+                inst._scale.append((inst.in_buf[k:j + 1], float(fac[k])))
+            k = j + 1
 
     def _order(self) -> None:
         """Split FMUs into state-output sources and direct-feedthrough ones (topologically)."""
@@ -408,7 +524,7 @@ class Master:
         pending = [i for i in self.instances if feeds[i.name]]
         ordered, done = [], {i.name for i in self.sources}
         while pending:
-            ready = [i for i in pending if all(s.name in done for s, *_ in i.pulls)]
+            ready = [i for i in pending if i.sources_of <= done]
             if not ready:
                 names = ", ".join(i.name for i in pending)
                 raise InputError(f"algebraic loop between direct-feedthrough components: {names}")
@@ -448,16 +564,17 @@ class Master:
         for obs in observers:
             obs.start(self)
         step = self.algorithm.step
+        samplers = [obs.sample for obs in observers]
         t0, h = self.start_time, self.h
-        report = max(1, n_steps // 100)
-        for k in range(n_steps):
-            t = t0 + k * h
+        report = max(1, n_steps // 100) if progress is not None else n_steps + 1
+        t = t0
+        for k in range(1, n_steps + 1):
             step(self, t, h)
-            t1 = t0 + (k + 1) * h
-            for obs in observers:
-                obs.sample(k + 1, t1, self)
-            if progress is not None and (k + 1) % report == 0:
-                progress(k + 1, n_steps)
+            t = t0 + k * h  # start + k·h, never by adding h
+            for sample in samplers:
+                sample(k, t, self)
+            if k % report == 0:
+                progress(k, n_steps)
         for obs in observers:
             obs.finish(self)
 

@@ -3,7 +3,9 @@ comfort summary of the result."""
 from __future__ import annotations
 
 import math
+import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,6 +15,7 @@ from stretcher_fmi import ports
 from stretcher_fmi.errors import InputError
 
 from .components import check_parameter, physics_class
+from .faults import deferred_interrupt
 from .system import ISOLATOR_VARIANTS, System, default_system, read_ssd
 
 DEFAULT_STEP = 1e-3
@@ -36,14 +39,16 @@ class Scenario:
         for name, value in (("duration", self.duration), ("step", self.step)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"--{name} must be a positive number of seconds, got {value}")
-        if self.speed_kmh is not None and not (math.isfinite(self.speed_kmh) and 0 < self.speed_kmh <= 250):
-            raise InputError(f"--speed must be in (0, 250] km/h, got {self.speed_kmh:g}")
+        if self.speed_kmh is not None and not (math.isfinite(self.speed_kmh) and 1 <= self.speed_kmh <= 250):
+            raise InputError(f"--speed must be in [1, 250] km/h, got {self.speed_kmh:g}")
         if self.step > 0.02:
             raise InputError(f"--step {self.step:g} s is too large for stability of the wheel-hop "
                              f"and limiter dynamics; use at most 0.02 s (default {DEFAULT_STEP:g})")
         if self.duration / self.step > 5e7:
             raise InputError(f"--duration {self.duration:g} s at --step {self.step:g} s is more "
                              f"than 5e7 steps")
+        if self.duration < self.step:
+            raise InputError(f"--duration {self.duration:g} s is shorter than one --step {self.step:g} s")
         if self.record_interval is not None and self.record_interval < self.step:
             raise InputError("record interval must not be shorter than the step")
 
@@ -94,8 +99,11 @@ def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     """Parameter values per instance: .ssv values, the road preset, derived static loads,
     then the user's overrides (checked against each component's declared ranges)."""
     params = {name: dict(el.parameters) for name, el in system.elements.items()}
+    _check_values(system, params, "the system's parameter set (.ssv)", typed=True)
     if "Road" in params:
-        params["Road"].update(road_parameters(scenario.road, scenario.speed_kmh, scenario.duration))
+        road = road_parameters(scenario.road, scenario.speed_kmh, scenario.duration)
+        _check_values(system, {"Road": road}, "--road/--speed/--duration")
+        params["Road"].update(road)
     user: dict[str, dict] = {}
     for key, value in scenario.overrides.items():
         inst, _, pname = key.partition(".")
@@ -109,6 +117,76 @@ def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     if "Isolator" in params and "Occupant" in params:
         _static_loads(system, params, user)
     return params
+
+
+_SSV_TYPES = {"real": (float, int), "integer": (int, float), "boolean": (bool, int), "string": (str,)}
+
+
+def _check_values(system, params, origin, typed=False):
+    """Range-check values not given by --set like overrides (in place), so a bad .ssv value
+    or option fails here, naming the parameter and its origin, not in an FMU's
+    initialisation. typed: values carry their .ssv type, which must suit the parameter
+    (a String for a Real parameter is refused; an integral Real for an Integer is not)."""
+    for inst, values in params.items():
+        source = system.elements[inst].source
+        cls = physics_class(source)
+        if cls is None:
+            continue
+        for name, value in values.items():
+            try:
+                if typed and name in {p.name for p in cls.parameter_specs()}:
+                    kind = cls.parameter_spec(name).kind
+                    ok = _SSV_TYPES[kind]
+                    if not isinstance(value, ok) or (isinstance(value, bool) and kind in ("real", "integer")):
+                        raise InputError(f"{inst}.{name}: a {type(value).__name__} value "
+                                         f"{value!r} for a {kind} parameter")
+                values[name] = check_parameter(inst, source, name, value)
+            except InputError as exc:
+                raise InputError(f"{exc.one_line()} (from {origin})") from None
+
+
+def check_components(system: System, params: dict[str, dict]) -> None:
+    """Set up each component's physics class with its parameters, as its FMU will at
+    initialisation: consistency checks, a road CSV, size limits fail here as InputError."""
+    from stretcher_fmi.errors import StretcherError
+    _check_connections(system)
+    for inst, el in system.elements.items():
+        cls = physics_class(el.source)
+        if cls is None:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # design warnings are reported by run()
+            try:
+                cls(**params.get(inst, {}))
+            except StretcherError as exc:
+                if isinstance(exc, InputError):
+                    msg = exc.one_line()
+                    msg = msg[len(cls.NAME) + 2:] if msg.startswith(f"{cls.NAME}: ") else msg
+                    raise InputError(f"{inst} ({el.source}): {msg}") from None
+                raise
+            except Exception as exc:
+                raise InputError(f"{inst} ({el.source}): parameters rejected: "
+                                 f"{type(exc).__name__}: {exc}") from None
+
+
+def _check_connections(system: System) -> None:
+    """Every connection joins an output to an input of components this package knows (a
+    user's own FMU is checked by the master against its modelDescription), and no input
+    is connected twice."""
+    seen = {}
+    for c in system.connections:
+        for end, conn_name, kind in ((c.start_element, c.start_connector, "output"),
+                                     (c.end_element, c.end_connector, "input")):
+            cls = physics_class(system.elements[end].source)
+            names = (cls.output_names() if kind == "output" else cls.input_names()) if cls else None
+            if names is not None and conn_name not in names:
+                raise InputError(f"connection {c.label()}: '{conn_name}' is not an {kind} of "
+                                 f"{end} ({system.elements[end].source})")
+        key = (c.end_element, c.end_connector)
+        if key in seen:
+            raise InputError(f"connection {c.label()}: input {c.end_element}.{c.end_connector} "
+                             f"is already connected from {seen[key]}")
+        seen[key] = f"{c.start_element}.{c.start_connector}"
 
 
 def _share_layout(system, params, user):
@@ -148,6 +226,36 @@ def _static_loads(system, params, user):
         params["Isolator"][key] = loads[active.index(i)] if i in active else 0.0
 
 
+def design_warnings(system: System, params: dict[str, dict]) -> list[str]:
+    """Warnings of the isolator's own design checks (e.g. a QuasiZeroStiffness static load
+    outside its working range), from its physics class in this process: a Python warning
+    raised inside an FMU reaches no FMI log. Errors are left to the FMU's initialisation."""
+    from stretcher_fmi.errors import StretcherError
+    el = system.elements.get("Isolator")
+    cls = physics_class(el.source) if el is not None else None
+    if cls is None:
+        return []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            cls(**params["Isolator"]).check_parameters()
+        except StretcherError:
+            pass
+    return list(dict.fromkeys(str(w.message) for w in caught
+                              if issubclass(w.category, RuntimeWarning)))
+
+
+_WARNED: set = set()
+
+
+def _warn_once(messages: list[str]) -> None:
+    """Print each design warning once per process (a study runs many similar scenarios)."""
+    for msg in messages:
+        if msg not in _WARNED:
+            _WARNED.add(msg)
+            print(f"warning: {msg}", file=sys.stderr)
+
+
 RECORDED = (
     ["Vehicle.floor_az"] + [f"Vehicle.mount{i}_a{a}" for i in range(1, 5) for a in "xyz"]
     + [f"Occupant.deck_a{a}" for a in "xyz"] + [f"Occupant.pelvis_a{a}" for a in "xyz"]
@@ -174,15 +282,30 @@ def prepare(scenario: Scenario) -> tuple[System, dict]:
     """Check the scenario and derive every parameter: all input errors surface here."""
     scenario.check()
     system = load_system(scenario)
-    return system, parameters_for(system, scenario)
+    params = parameters_for(system, scenario)
+    check_components(system, params)
+    return system, params
 
 
-def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master=None) -> RunResult:
-    """Run one scenario through the FMUs. A given `master` is reset and reused."""
+def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master=None,
+        observers=()) -> RunResult:
+    """Run one scenario through the FMUs. A given `master` is reset and reused; extra
+    `observers` (e.g. orchestrator.faults injections) sample after the built-in ones.
+
+    Ctrl-C is deferred to the next communication point (orchestrator.faults): the result
+    then holds the samples so far and is marked partial (a Ctrl-C while the FMUs load
+    stops after the first step)."""
+    with deferred_interrupt() as interrupt:
+        return _run(scenario, fmu_paths, progress, master, list(observers), interrupt)
+
+
+def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResult:
     from .fmu_build import ensure_fmus
     from .master import DivergenceGuard, Master, Recorder
 
     system, params = prepare(scenario)
+    notes = design_warnings(system, params)
+    _warn_once(notes)
     t_wall = time.perf_counter()
     if fmu_paths is None:
         fmu_paths = {}
@@ -199,17 +322,20 @@ def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master
                    and s.split(".", 1)[1] in master.by_name[s.split(".")[0]].variables]
         for s in signals:
             master.request(s)
-        master.initialize(system.start_time, system.start_time + scenario.duration, scenario.step, params)
+        with warnings.catch_warnings():  # the same design warnings again from in-process FMUs
+            warnings.filterwarnings("ignore", category=RuntimeWarning, module="stretcher_fmi")
+            master.initialize(system.start_time, system.start_time + scenario.duration, scenario.step, params)
         recorder = Recorder(signals, scenario.record_interval)
         partial = False
         try:
-            master.run([recorder, DivergenceGuard()], progress=progress)
+            master.run([recorder, DivergenceGuard(), interrupt] + observers, progress=progress)
         except KeyboardInterrupt:
             partial = True
         wall = time.perf_counter() - t_wall
         data = recorder.data()
         result = RunResult(scenario, recorder.columns, data, wall, {}, partial)
         result.summary = summarize(result)
+        result.summary["warnings"] = notes
         return result
     finally:
         if own:
@@ -265,8 +391,10 @@ def summarize(result: RunResult) -> dict:
 
 
 def _preset_speed(road: str):
-    from stretcher_fmi.road import road_preset
+    """The speed a road preset drives at (the Road's default speed where it names none)."""
+    from stretcher_fmi.road import Road, road_preset
+    default = Road.parameter_spec("speed_kmh").default
     try:
-        return road_preset(road).get("speed_kmh")
+        return road_preset(road).get("speed_kmh", default)
     except InputError:
-        return None
+        return default

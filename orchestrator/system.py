@@ -239,13 +239,24 @@ def read_ssd(path: Path, ssv_root: Path | None = None) -> System:
                 if not ssv.exists():
                     ssv = base / Path(binding.get("source")).name
                 params.update(read_ssv(ssv))
+        if name in elements:
+            raise InputError(f"component '{name}' appears twice", source=str(path))
         elements[name] = Element(name, Path(source).stem, params)
     connections = []
-    for c in sysel.iter(_q("ssd", "Connection")):
+    for k, c in enumerate(sysel.iter(_q("ssd", "Connection")), start=1):
+        ends = [c.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
+        missing = [a for a, v in zip(("startElement", "startConnector", "endElement",
+                                      "endConnector"), ends) if not v]
+        if missing:
+            raise InputError(f"connection #{k} ({'.'.join(map(str, ends[:2]))} -> "
+                             f"{'.'.join(map(str, ends[2:]))}) is dangling: no "
+                             f"{', '.join(missing)}", source=str(path))
         lt = c.find(_q("ssc", "LinearTransformation"))
-        factor = float(lt.get("factor", "1")) if lt is not None else 1.0
-        conn = Connection(c.get("startElement"), c.get("startConnector"),
-                          c.get("endElement"), c.get("endConnector"), factor)
+        factor = _number(lt.get("factor", "1"), f"connection #{k} factor", path) if lt is not None else 1.0
+        if lt is not None and _number(lt.get("offset", "0"), f"connection #{k} offset", path) != 0.0:
+            raise InputError(f"connection #{k}: a LinearTransformation offset is not supported",
+                             source=str(path))
+        conn = Connection(*ends, factor)
         for el in (conn.start_element, conn.end_element):
             if el not in elements:
                 raise InputError(f"connection {conn.label()} names unknown component '{el}'", source=str(path))
@@ -253,9 +264,23 @@ def read_ssd(path: Path, ssv_root: Path | None = None) -> System:
     exp = root.find(_q("ssd", "DefaultExperiment"))
     system = System(sysel.get("name") or root.get("name", "system"), elements, connections)
     if exp is not None:
-        system.start_time = float(exp.get("startTime", 0.0))
-        system.stop_time = float(exp.get("stopTime", 60.0))
+        system.start_time = _number(exp.get("startTime", "0"), "DefaultExperiment startTime", path)
+        system.stop_time = _number(exp.get("stopTime", "60"), "DefaultExperiment stopTime", path)
+        if not system.stop_time > system.start_time:
+            raise InputError(f"DefaultExperiment stopTime {system.stop_time:g} is not after "
+                             f"startTime {system.start_time:g}", source=str(path))
     return system
+
+
+def _number(text, what: str, path) -> float:
+    import math
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} '{text}' is not a number", source=str(path)) from None
+    if not math.isfinite(value):
+        raise InputError(f"{what} must be finite, got '{text}'", source=str(path))
+    return value
 
 
 def shipped_parameter_sets() -> dict[str, dict]:

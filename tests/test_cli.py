@@ -111,3 +111,11 @@ def test_bad_input_gives_one_line_error_and_exit_2(args, message, tmp_path):
     assert "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").rglob("summary.json"))
+
+
+def test_run_on_a_flat_road_prints_a_summary(tmp_path, fmu_paths):
+    p = run_cli("run", "--road", "flat", "--duration", "1", "--no-plots", "--out", str(tmp_path / "f"))
+    assert p.returncode == 0, p.stderr
+    assert "on flat at 40 km/h" in p.stdout
+    s = json.loads((tmp_path / "f" / "summary.json").read_text())
+    assert s["floor"]["aw_z"] < 1e-6 and s["speed_kmh"] == 40

@@ -166,6 +166,12 @@ class Component:
         if prev is None or not self.p["input_extrapolation"] or h <= 0.0:
             return [0.0] * len(u)
         inv = 1.0 / h
+        mask = type(self).__dict__.get("_EXTRAPOLATE_ALL")
+        if mask is None:  # per class, once: do all inputs extrapolate?
+            mask = all(port.extrapolate for port in self.INPUTS)
+            type(self)._EXTRAPOLATE_ALL = mask
+        if mask:
+            return [(a - b) * inv for a, b in zip(u, prev)]
         return [(a - b) * inv if port.extrapolate else 0.0
                 for a, b, port in zip(u, prev, self.INPUTS)]
 
@@ -203,6 +209,13 @@ class Component:
 
     def outputs(self, t: float, u: list[float]) -> list[float]:
         return self.output_map(t, self.x, u)
+
+    def step_outputs(self, t: float, h: float, u: list[float]) -> list[float]:
+        """One communication step as the FMU takes it: ``do_step(t, h, u)``, then the outputs
+        at t + h with the inputs as the step saw them at its end. Components may override it
+        with a cheaper equivalent (LinearSteppingMixin: one matrix product for both)."""
+        self.do_step(t, h, u)
+        return self.outputs(t + h, self.extrapolated_inputs(u))
 
 
 @dataclass

@@ -5,15 +5,19 @@ An FMU script in `fmus/` is a few lines: import the physics class and decorate a
 class by that exact ``class X(Fmi2Slave):`` line, so the script must keep that form). Everything FMI-specific lives here once:
 - variables registered from the component's declarations (parameters, inputs, outputs, and
   every state as a local, so get/set FMU state rolls back exactly);
-- all Real values in one flat list indexed by value reference, so getReal/setReal are one
-  cached ``itemgetter`` call instead of a Python getter per variable (pythonfmu's default);
+- inputs and outputs in two plain lists (``_u``, ``_y``; parameters in ``_r`` by value
+  reference), so getReal/setReal of a batch are a cached plan instead of a Python getter per
+  variable (pythonfmu's default): the whole input or output range in value-reference order
+  (as the master asks for it) is the list itself, with no per-value work; other batches use
+  a cached ``itemgetter``. Lists handed over are never mutated afterwards (copy on write);
+- one step is ``Component.step_outputs`` (do_step and the outputs at its end together);
 - direct-feedthrough outputs recomputed lazily after inputs change;
 - parameter ranges checked at initialisation; any exception is logged with its context and
   re-raised, which pythonfmu's C wrapper turns into fmi2Error (never a crash of the importer).
 """
 from __future__ import annotations
 
-import math
+from math import isfinite
 from operator import itemgetter
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -37,8 +41,13 @@ class ComponentSlave(Fmi2Slave):
         self.description = cls.DESCRIPTION or cls.__doc__ and cls.__doc__.strip().splitlines()[0]
         self.model = cls()
         self.model.resources = self.resources
-        self._r: list[float] = []
-        self._getters: dict[tuple, itemgetter] = {}
+        self._r: list[float] = []   # by value reference; parameters live here
+        self._u: list[float] = []   # inputs, in value-reference order
+        self._y: list[float] = []   # outputs, in value-reference order
+        self._getters: dict[tuple, object] = {}
+        self._setters: dict[tuple, object] = {}
+        self._get_last: tuple = (None, None)
+        self._set_last: tuple = (None, None)
         self._time = 0.0
         self._initialized = False
         self._stale = True
@@ -61,8 +70,18 @@ class ComponentSlave(Fmi2Slave):
     # ---- registration -------------------------------------------------------------------
     def _register_real(self, name, causality, description, start, variability, initial=None):
         vr = len(self.vars)
-        self._r.append(0.0 if start is None else float(start))
-        getter = (lambda: self._r[vr])
+        value = 0.0 if start is None else float(start)
+        self._r.append(value)
+        if causality == Fmi2Causality.input:
+            k = len(self._u)
+            self._u.append(value)
+            getter = (lambda: self._u[k])
+        elif causality == Fmi2Causality.output:
+            k = len(self._y)
+            self._y.append(value)
+            getter = (lambda: self._y[k])
+        else:
+            getter = (lambda: self._r[vr])
         setter = (lambda v: self._set_one(vr, v))
         if causality == Fmi2Causality.output:
             initial = Fmi2Initial.calculated
@@ -108,7 +127,15 @@ class ComponentSlave(Fmi2Slave):
     def _set_one(self, vr, value):
         if vr < self._i0:
             self._set_param(vr, value)  # raises after initialisation: keep the old value
-        self._r[vr] = float(value)
+            self._r[vr] = float(value)
+        elif vr < self._o0:
+            u = list(self._u)  # copy on write: the old list may be held by the model
+            u[vr - self._i0] = float(value)
+            self._u = u
+        else:  # an output (FMI forbids it; kept until the next step as before)
+            y = list(self._y)
+            y[vr - self._o0] = float(value)
+            self._y = y
         self._stale = True
 
     def _set_param(self, vr, value):
@@ -126,30 +153,80 @@ class ComponentSlave(Fmi2Slave):
 
     # ---- fast value access --------------------------------------------------------------
     def get_real(self, vrs):
-        if self._stale:
-            self._refresh_outputs()
+        try:
+            if self._stale:
+                self._refresh_outputs()
+            last = self._get_last
+            if vrs != last[0]:
+                last = self._get_last = self._get_plan(vrs)
+            return last[1](self)
+        except Exception as exc:  # e.g. the output map of new inputs fails: fmi2Fatal
+            self._fail("fmi2GetReal", exc)
+
+    def _get_plan(self, vrs):
+        """(vrs, fn(self) -> list of values) for a batch of value references, cached."""
         key = tuple(vrs)
-        getter = self._getters.get(key)
-        if getter is None:
-            for vr in key:
-                if vr >= self._s0:  # states live in the model; read them through getters
-                    return [float(self.vars[v].getter()) for v in key]
-            getter = itemgetter(*key) if len(key) > 1 else (lambda r, k=key[0]: (r[k],))
-            self._getters[key] = getter
-        return list(getter(self._r))
+        plan = self._getters.get(key)
+        if plan is not None:
+            return plan
+        o0, o1 = self._o0, self._o1
+        if key and all(o0 <= vr < o1 for vr in key):
+            ks = [vr - o0 for vr in key]
+            if ks == list(range(ks[0], ks[0] + len(ks))):
+                a, b = ks[0], ks[0] + len(ks)
+                fn = (lambda s: s._y) if (a, b) == (0, o1 - o0) else (lambda s: s._y[a:b])
+            elif len(ks) == 1:
+                fn = (lambda s, k=ks[0]: [s._y[k]])
+            else:
+                g = itemgetter(*ks)
+                fn = (lambda s: list(g(s._y)))
+        else:  # parameters, inputs, states: through the variables' getters
+            fn = (lambda s: [float(s.vars[v].getter()) for v in key])
+        plan = self._getters[key] = (list(vrs), fn)
+        return plan
 
     def set_real(self, vrs, values):
-        r = self._r
-        i0, o0 = self._i0, self._o0
-        for vr, v in zip(vrs, values):
-            if i0 <= vr < o0:
-                r[vr] = v
-            else:
-                self.vars[vr].setter(v)
+        try:
+            last = self._set_last
+            if vrs != last[0]:
+                last = self._set_last = self._set_plan(vrs)
+            last[1](self, values)
+        except Exception as exc:  # e.g. a parameter set after initialisation: fmi2Fatal
+            self._fail("fmi2SetReal", exc)
         self._stale = True
 
+    def _set_plan(self, vrs):
+        """(vrs, fn(self, values)) for a batch of value references, cached."""
+        key = tuple(vrs)
+        plan = self._setters.get(key)
+        if plan is not None:
+            return plan
+        i0, o0 = self._i0, self._o0
+        if list(key) == list(range(i0, o0)) and key:
+            def fn(s, values):  # every input, in order: take pythonfmu's fresh list as it is
+                s._u = values if values.__class__ is list else list(values)
+        elif key and all(i0 <= vr < o0 for vr in key):
+            ks = [vr - i0 for vr in key]
+
+            def fn(s, values):
+                u = list(s._u)
+                for k, v in zip(ks, values):
+                    u[k] = v
+                s._u = u
+        else:
+            def fn(s, values):
+                for vr, v in zip(key, values):
+                    if i0 <= vr < o0:
+                        u = list(s._u)
+                        u[vr - i0] = v
+                        s._u = u
+                    else:
+                        s.vars[vr].setter(v)
+        plan = self._setters[key] = (list(vrs), fn)
+        return plan
+
     def _refresh_outputs(self):
-        self._r[self._o0:self._o1] = self.model.outputs(self._time, self._r[self._i0:self._o0])
+        self._y = self.model.outputs(self._time, self._u)
         self._stale = False
 
     # ---- FMI calls ----------------------------------------------------------------------
@@ -161,7 +238,7 @@ class ComponentSlave(Fmi2Slave):
             self.model.check_parameters()
             self.model.setup()
             self.model.reset()
-            self.model.initialize(self._time, self._r[self._i0:self._o0])
+            self.model.initialize(self._time, list(self._u))
             self._refresh_outputs()
             self._initialized = True
         except Exception as exc:
@@ -173,16 +250,16 @@ class ComponentSlave(Fmi2Slave):
         if not self._initialized:
             return self._discard("fmi2DoStep", "called before initialisation")
         try:
-            u = self._r[self._i0:self._o0]
-            self.model.do_step(current_time, step_size, u)
-            y = self.model.outputs(current_time + step_size, self.model.extrapolated_inputs(u))
+            y = self.model.step_outputs(current_time, step_size, self._u)
+            # a sum of floats is non-finite iff a term is (or it overflows, also a failure)
+            finite = isfinite(sum(y))
         except Exception as exc:
             return self._discard("fmi2DoStep", f"{type(exc).__name__}: {exc}")
-        if not math.isfinite(math.fsum(y)):
+        if not finite:
             return self._discard("fmi2DoStep", f"non-finite output at t={current_time + step_size:.6g} s; "
                                                f"try a smaller step")
         self._time = current_time + step_size
-        self._r[self._o0:self._o1] = y
+        self._y = y
         self._stale = False
         return True
 
@@ -201,7 +278,8 @@ class ComponentSlave(Fmi2Slave):
 
     def _get_fmu_state(self):
         m = self.model
-        state = {"r": list(self._r), "time": self._time, "init": self._initialized,
+        state = {"r": list(self._r), "u": list(self._u), "y": list(self._y),
+                 "time": self._time, "init": self._initialized,
                  "x": list(m.x), "p": dict(m.p)}
         for name in self._MEMORY:
             value = getattr(m, name, None)
@@ -216,6 +294,8 @@ class ComponentSlave(Fmi2Slave):
     def _set_fmu_state(self, state):
         m = self.model
         self._r = list(state["r"])
+        self._u = list(state["u"])
+        self._y = list(state["y"])
         self._time = state["time"]
         self._initialized = state["init"]
         if state.get("p") is not None and state["p"] != m.p:

@@ -68,12 +68,19 @@ class LinearSteppingMixin:
     one product of a cached matrix with [x; u; u_prev; 1] (γ_b: Γ0 of b taken as an input
     fixed at 1). Passing u_prev = u holds the inputs constant. Matrices are built lazily per
     step size and cached (a master may use a few sizes, e.g. a shorter last step).
+
+    Fused step (``_fused_step``, for ``Component.step_outputs``): with an affine output map
+    y = C x + D u + d, the outputs at the end of the step with the inputs extrapolated to
+    2u − u_prev are y⁺ = C x⁺ + D (2u − u_prev) + d, also linear in [x; u; u_prev; 1], so
+    the state and the outputs come from ONE product with the stacked matrix
+    [[W], [C·W + (0, 2D, −D, d)]] (one numpy round trip per step instead of two).
     """
 
     _LIN_CACHE_SIZE = 8
 
     def _lin_invalidate(self) -> None:
         self._lin_cache = {}
+        self._lin_fused = {}
         self._lin_abc = None
         self._lin_out = None
 
@@ -101,10 +108,40 @@ class LinearSteppingMixin:
 
     def _linear_outputs(self, x, u) -> list:
         """The output map through its cached matrix [C D d] (valid while it is affine)."""
-        Wo = self._lin_out
+        return self._lin_out_matrix().dot(np.array([*x, *u, 1.0])).tolist()
+
+    def _lin_out_matrix(self):
+        """[C D d] of ``_outputs_py``, probed once (valid while the output map is affine)."""
+        Wo = getattr(self, "_lin_out", None)
         if Wo is None:
-            Wo = self._lin_out = probe_affine(self._outputs_py, len(x), len(u), stack=True)
-        return Wo.dot(np.array([*x, *u, 1.0])).tolist()
+            Wo = self._lin_out = probe_affine(self._outputs_py, len(self.STATES),
+                                              len(self.INPUTS), stack=True)
+        return Wo
+
+    def _fused_step(self, h: float, x, u, u_prev, Wo) -> tuple[list, list]:
+        """(x(t+h), outputs at t+h) as plain floats from one product (class docstring); Wo is
+        the affine output map [C D d] over [x; u; 1]."""
+        W = self._lin_matrix(h)
+        entry = self._lin_fused.get(h)
+        if entry is None or entry[0] is not Wo:
+            n, m = len(x), len(u)
+            C, D, d = Wo[:, :n], Wo[:, n:n + m], Wo[:, -1]
+            Y = C @ W
+            Y[:, n:n + m] += 2.0 * D
+            Y[:, n + m:n + 2 * m] -= D
+            Y[:, -1] += d
+            entry = self._lin_fused[h] = (Wo, np.vstack([W, Y]), n)
+        r = entry[1].dot(np.array([*x, *u, *u_prev, 1.0])).tolist()
+        n = entry[2]
+        return r[:n], r[n:]
+
+    def _lin_commit(self, x1, u, prev, h) -> None:
+        """Bookkeeping of an accepted linear step (as Vehicle/Occupant.do_step keep it)."""
+        self.x = x1
+        self._u_pp = prev
+        self._u_prev = list(u)
+        self._h_last = h
+        self._lazy_rate = True
 
 
 def probe_affine(f, n, m, stack=False):

@@ -272,27 +272,37 @@ def simulate_monolithic(params: dict[str, dict], duration: float, output_dt: flo
                         isolator: str = "WireRope", rtol: float = 1e-8, atol: float = 1e-10,
                         max_step: float | None = None, method: str = "DOP853",
                         fixed_step: float = 1e-4, t0: float = 0.0,
-                        x0_offset: dict[str, float] | None = None):
+                        x0_offset: dict[str, float] | None = None, fast_step: float = 1e-3):
     """Solve the coupled chain; return (t, signals) with signals keyed "Instance.output".
 
     params: instance name -> {parameter: value}, as orchestrator.scenario.parameters_for
     returns it. t = t0 + k·output_dt, k = 0..round(duration/output_dt). method: a solve_ivp
     method ("DOP853", "RK45", "Radau", ...) with rtol/atol and max_step (default: one road
     table cell), or "fixed" for classic RK4 at `fixed_step` (a cross-check; slower than
-    DOP853). x0_offset ("Instance.state" -> value) displaces the start from the static
-    equilibrium after initialisation (free-response tests); the static references stay.
+    DOP853), or "fast" for screening (``monolithic_fast``: exact steps of the linear Vehicle
+    and Occupant with the isolator linearised inside them, its residual extrapolated; steps
+    of at most `fast_step`; falls back to DOP853 for asymmetric dampers). x0_offset
+    ("Instance.state" -> value) displaces the start from the static equilibrium after
+    initialisation (free-response tests); the static references stay.
     """
-    from scipy.integrate import solve_ivp
-
     sys_ = CoupledSystem(params, isolator, t0)
     f = sys_.rhs_fast if sys_.fast else sys_.rhs
     for label, value in (x0_offset or {}).items():
         sys_.x0[sys_.state_index(label)] += float(value)
     n_out = int(round(duration / output_dt))
     t_out = t0 + output_dt * np.arange(n_out + 1)
+    if method == "fast" and sys_.fast and n_out > 0:
+        from .monolithic_fast import output_table, simulate_fast
+        substeps = max(1, int(np.ceil(output_dt / fast_step - 1e-9)))
+        X, YI, R = simulate_fast(sys_, t_out, substeps)
+        table = output_table(sys_, X, YI, R)
+        return t_out, {lab: table[:, j] for j, lab in enumerate(sys_.labels())}
+    if method == "fast":
+        method = "DOP853"  # asymmetric dampers: no linear vehicle to step exactly
     if method == "fixed":
         X = _rk4(f, sys_.x0, t_out, fixed_step)
     else:
+        from scipy.integrate import solve_ivp
         if max_step is None:
             max_step = sys_.max_step_hint()
         sol = solve_ivp(f, (t_out[0], t_out[-1]), sys_.x0, method=method, t_eval=t_out,

@@ -272,6 +272,17 @@ class Occupant(LinearSteppingMixin, Component):
         self._h_last = h
         self._lazy_rate = True
 
+    def step_outputs(self, t, h, u):
+        """do_step + outputs at t + h (Component.step_outputs) as one matrix product
+        (LinearSteppingMixin._fused_step)."""
+        if h <= 0.0:
+            return super().step_outputs(t, h, u)
+        prev = self._u_prev
+        up = u if prev is None or not self.p["input_extrapolation"] else prev
+        x1, y = self._fused_step(h, self.x, u, up, self._out)
+        self._lin_commit(x1, u, prev, h)
+        return y
+
     def extrapolated_inputs(self, u):
         """As Component.extrapolated_inputs (u + r·h with r from the last step)."""
         prev = getattr(self, "_u_pp", None)

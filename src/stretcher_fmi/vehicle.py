@@ -306,6 +306,20 @@ class Vehicle(LinearSteppingMixin, Component):
         self._h_last = h
         self._lazy_rate = True
 
+    def step_outputs(self, t, h, u):
+        """do_step + outputs at t + h (Component.step_outputs) as one matrix product when
+        the step is linear (LinearSteppingMixin._fused_step); otherwise the two calls."""
+        if self._asym or h <= 0.0:
+            return super().step_outputs(t, h, u)
+        prev = self._u_prev
+        up = u if prev is None or not self.p["input_extrapolation"] else prev
+        x0 = self.x
+        x1, y = self._fused_step(h, x0, u, up, self._lin_out_matrix())
+        if self._lift and not self._tyres_hold(x0, x1, u, up):
+            return super().step_outputs(t, h, u)  # a tyre lifts off: nonlinear step
+        self._lin_commit(x1, u, prev, h)
+        return y
+
     def extrapolated_inputs(self, u):
         """As Component.extrapolated_inputs; the rates of a linear step are formed here."""
         if not getattr(self, "_lazy_rate", False):

@@ -1,0 +1,445 @@
+"""Side-by-side speed benchmark of one drive (issue 7): FMU co-simulation, monolithic
+reference and libcosim, for the same scenario, in one invocation.
+
+Scenario: the default system (Road, Vehicle, 4-mount WireRope isolator, Occupant), gravel at
+40 km/h, the default communication step, recording the standard signals at every step
+(1 kHz) and evaluating comfort (orchestrator.scenario.summarize) in every path.
+
+Printed (medians of --repeats, wall and CPU seconds):
+- co-simulation: wall time and real-time factor of scenario.run (master set-up, stepping,
+  recording, comfort evaluation);
+- per-FMU time in its FMI calls (doStep, setReal, getReal; µs per step), from a separate run
+  whose algorithm is a timed copy of the Gauss-Seidel step (its results are checked to be
+  bit-identical to the production run), and the master overhead share: everything outside
+  the FMUs' own doStep, and everything outside any FMI call;
+- monolithic path (stretcher_fmi.monolithic.simulate_monolithic), for each method asked;
+- libcosim (orchestrator.interop.run_libcosim) on the SSP that orchestrator.cmd_export writes
+  for the same scenario: as it runs by default and pinned to one core;
+- `compare` of every isolator variant (cmd_compare.run_variants) with 1 and 2 processes;
+- peak memory: RSS of the benchmark process after each stage, and with --memory the peak RSS
+  of a fresh process per path plus a 600 s drive (the 10-minute target);
+- ratios: monolithic / co-simulation, libcosim / co-simulation, compare speed-up.
+
+The machine is shared: the load average is printed before and after; compare runs with the
+load shown. Usage:  python benchmarks/bench_cosim.py [--duration 60] [--repeats 3] [--memory]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _rss_mb() -> float:
+    """Peak RSS of this process so far, MB: VmHWM of /proc/self/status (ru_maxrss survives
+    execve on Linux, so a fresh child would report its parent's peak), else ru_maxrss."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:  # pragma: no cover - not Linux
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _load() -> str:
+    try:
+        return " ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:  # pragma: no cover
+        return "n/a"
+
+
+def _timed(fn, *args, **kwargs):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - w, time.process_time() - c
+
+
+def _median(values):
+    return statistics.median(values) if values else float("nan")
+
+
+# ---- co-simulation --------------------------------------------------------------------------
+def scenario(duration, **kw):
+    from orchestrator.scenario import Scenario
+    return Scenario(duration=duration, **kw)
+
+
+def run_cosim(duration, paths):
+    from orchestrator.scenario import run
+    return run(scenario(duration), fmu_paths=paths)
+
+
+def timed_algorithm():
+    """A Gauss-Seidel step that times every FMI call per instance (benchmark only)."""
+    from orchestrator.master import GaussSeidel
+    clock = time.perf_counter
+
+    class TimedGaussSeidel(GaussSeidel):
+        name = "gauss-seidel (timed)"
+
+        def __init__(self):
+            self.acc = {}
+
+        def _slot(self, inst):
+            s = self.acc.get(inst.name)
+            if s is None:
+                s = self.acc[inst.name] = [0.0, 0.0, 0.0, 0]  # doStep, set, get, calls
+            return s
+
+        def step(self, m, t, h):
+            # the order of GaussSeidel.step, one timer pair around each FMI call
+            t1 = t + h
+            for inst in m.sources:
+                s = self._slot(inst)
+                inst.pull()
+                a = clock()
+                inst.set_inputs(t)
+                s[1] += clock() - a
+            for inst in m.instances:
+                s = self._slot(inst)
+                a = clock()
+                inst.do_step(t, h)
+                s[0] += clock() - a
+                s[3] += 1
+            for inst in m.sources:
+                s = self._slot(inst)
+                a = clock()
+                inst.get_outputs(t1)
+                s[2] += clock() - a
+            for inst in m.feedthrough:
+                s = self._slot(inst)
+                inst.pull()
+                a = clock()
+                inst.set_inputs(t1)
+                b = clock()
+                inst.get_outputs(t1)
+                c = clock()
+                s[1] += b - a
+                s[2] += c - b
+    return TimedGaussSeidel()
+
+
+def _timer_cost(n=200_000) -> float:
+    """Seconds one `a = clock(); ...; x += clock() - a` pair adds (subtracted as overhead)."""
+    clock = time.perf_counter
+    acc = 0.0
+    t = clock()
+    for _ in range(n):
+        a = clock()
+        acc += clock() - a
+    return (clock() - t) / n
+
+
+def instrumented_run(duration, paths):
+    """One run with the timed algorithm: (per-FMU µs/step dict, loop seconds, data)."""
+    from orchestrator.master import DivergenceGuard, Master, Recorder
+    from orchestrator.scenario import RECORDED, prepare
+    sc = scenario(duration)
+    system, params = prepare(sc)
+    master = Master(system, paths, sc.algorithm)
+    try:
+        signals = [s for s in RECORDED if s.split(".")[0] in system.elements]
+        for s in signals:
+            master.request(s)
+        master.initialize(system.start_time, system.start_time + duration, sc.step, params)
+        algo = timed_algorithm()
+        master.algorithm = algo
+        rec = Recorder(signals)
+        _, loop, _ = _timed(master.run, [rec, DivergenceGuard()])
+        return algo.acc, loop, rec.data()
+    finally:
+        master.free()
+
+
+# ---- monolithic -----------------------------------------------------------------------------
+def _summary_of(columns, data, duration, wall):
+    from orchestrator.scenario import RunResult, summarize
+    res = RunResult(scenario(duration), columns, data, wall, {})
+    return summarize(res)
+
+
+def run_monolithic(duration, method):
+    import numpy as np
+
+    from orchestrator.scenario import RECORDED, prepare
+    from stretcher_fmi.monolithic import simulate_monolithic
+    sc = scenario(duration)
+    _, params = prepare(sc)
+    t, sig = simulate_monolithic(params, duration, sc.step, isolator=sc.isolator, method=method)
+    cols = ["time"] + [s for s in RECORDED if s in sig]
+    data = np.column_stack([t] + [sig[c] for c in cols[1:]])
+    return _summary_of(cols, data, duration, 1.0)
+
+
+# ---- libcosim -------------------------------------------------------------------------------
+def export_ssp(duration, folder):
+    from orchestrator.cmd_export import export
+    return export(scenario(duration), Path(folder) / "bench.ssp")
+
+
+def run_libcosim(ssp, duration, pin=False):
+    import numpy as np
+
+    from orchestrator.interop import run_libcosim as lc
+    from orchestrator.scenario import DEFAULT_STEP, RECORDED
+    old = os.sched_getaffinity(0)
+    if pin:
+        os.sched_setaffinity(0, {min(old)})
+    try:
+        out = lc(ssp, DEFAULT_STEP, duration, list(RECORDED))
+    finally:
+        if pin:
+            os.sched_setaffinity(0, old)
+    cols = ["time"] + list(RECORDED)
+    n = len(out[cols[1]])
+    # time from the sample index: interop's "time" column is not in seconds (libcosimpy
+    # 0.0.x already returns seconds, which run_libcosim scales by 1e-9 once more)
+    data = np.column_stack([DEFAULT_STEP * np.arange(n)] + [out[c] for c in cols[1:]])
+    return _summary_of(cols, data, duration, 1.0)
+
+
+# ---- compare --------------------------------------------------------------------------------
+def run_compare(duration, jobs):
+    from orchestrator.cmd_compare import run_variants
+    from orchestrator.system import ISOLATOR_VARIANTS
+    scs = [scenario(duration, isolator=v) for v in ISOLATOR_VARIANTS]
+    res = run_variants(scs, jobs)
+    bad = {k: v for k, v in res.items() if isinstance(v, str)}
+    if bad:
+        raise RuntimeError(f"compare failed: {bad}")
+    return res
+
+
+# ---- memory child ---------------------------------------------------------------------------
+def memory_child(path: str, duration: float) -> dict:
+    """Run one path in this (fresh) process; report its wall time and peak RSS."""
+    from orchestrator.fmu_build import ensure_fmus
+    base = _rss_mb()
+    w = time.perf_counter()
+    if path == "cosim":
+        res = run_cosim(duration, ensure_fmus())
+        extra = {"deck_aw_z": res.summary["deck"]["aw_z"]}
+    elif path.startswith("monolithic:"):
+        s = run_monolithic(duration, path.split(":", 1)[1])
+        extra = {"deck_aw_z": s["deck"]["aw_z"]}
+    elif path == "libcosim":
+        with tempfile.TemporaryDirectory() as tmp:
+            s = run_libcosim(export_ssp(duration, tmp), duration)
+        extra = {"deck_aw_z": s["deck"]["aw_z"]}
+    else:
+        raise SystemExit(f"unknown path {path}")
+    return {"path": path, "duration": duration, "wall_s": time.perf_counter() - w,
+            "peak_rss_mb": _rss_mb(), "rss_at_start_mb": base, **extra}
+
+
+def spawn_memory(path: str, duration: float) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--_child", path, "--duration",
+           str(duration)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"path": path, "duration": duration, "error": tail}
+    return json.loads(lines[-1])
+
+
+# ---- main -----------------------------------------------------------------------------------
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds (60)")
+    ap.add_argument("--repeats", type=int, default=3, help="repeats per path; medians (3)")
+    ap.add_argument("--memory", action="store_true",
+                    help="peak RSS per path in fresh processes and of a 600 s drive")
+    ap.add_argument("--memory-duration", type=float, default=600.0,
+                    help="drive length of the memory measurement (600)")
+    ap.add_argument("--compare-duration", type=float, default=10.0,
+                    help="simulated seconds per variant in the compare speed-up (10)")
+    ap.add_argument("--mono-methods", default="DOP853,fast",
+                    help="monolithic methods to time, comma-separated (DOP853,fast)")
+    ap.add_argument("--skip", default="", help="comma-separated stages to skip: "
+                    "cosim,instrumented,monolithic,libcosim,compare")
+    ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    ap.add_argument("--_child", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args._child:
+        print(json.dumps(memory_child(args._child, args.duration)), flush=True)
+        return 0
+    from orchestrator.fmu_build import ensure_fmus
+    from orchestrator.scenario import DEFAULT_STEP
+    skip = set(filter(None, args.skip.split(",")))
+    D, R = args.duration, max(1, args.repeats)
+    report = {"duration_s": D, "repeats": R, "step_s": DEFAULT_STEP, "cpus": os.cpu_count(),
+              "load_before": _load(), "stages": {}}
+    print(f"bench_cosim: {D:g} s of gravel at 40 km/h, WireRope, step {DEFAULT_STEP:g} s, "
+          f"{R} repeats; load average {report['load_before']} on {os.cpu_count()} CPUs")
+    paths = ensure_fmus()
+    st = report["stages"]
+
+    def show(name, fig):
+        st[name] = fig
+        w = fig.get("wall_s")
+        extra = "  ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                          for k, v in fig.items() if k not in ("wall_s", "walls"))
+        print(f"  {name:28s} wall {w:8.3f} s  {extra}" if w is not None else f"  {name:28s} {extra}",
+              flush=True)
+
+    # compare first: it forks worker processes, best done before this process grows
+    if "compare" not in skip:
+        walls = {}
+        for jobs in (1, 2):
+            ws = []
+            for _ in range(R):
+                _, w, _ = _timed(run_compare, args.compare_duration, jobs)
+                ws.append(w)
+            walls[jobs] = _median(ws)
+            show(f"compare --jobs {jobs}", {"wall_s": walls[jobs], "walls": ws,
+                                            "variant_s": args.compare_duration, "load": _load()})
+        st["compare_speedup"] = walls[1] / walls[2]
+        print(f"  compare speed-up --jobs 2 / --jobs 1: {st['compare_speedup']:.2f}x")
+
+    if "cosim" not in skip:
+        run_cosim(1.0, paths)  # warm-up: imports, FMU extraction
+        ws, cs, aw = [], [], None
+        for _ in range(R):
+            res, w, c = _timed(run_cosim, D, paths)
+            ws.append(w)
+            cs.append(c)
+            aw = res.summary["deck"]["aw_z"]
+        show("cosim", {"wall_s": _median(ws), "cpu_s": _median(cs), "rtf": D / _median(ws),
+                       "rtf_cpu": D / _median(cs), "deck_aw_z": aw, "walls": ws,
+                       "rss_mb": _rss_mb()})
+
+    if "instrumented" not in skip:
+        import numpy as np
+        tc = _timer_cost()
+        runs = []
+        for _ in range(R):
+            acc, loop, data = instrumented_run(D, paths)
+            runs.append((acc, loop))
+        n = runs[0][0]["Road"][3] if "Road" in runs[0][0] else 1
+        per = {}
+        for name in runs[0][0]:
+            per[name] = {k: _median([r[0][name][j] for r in runs]) / n * 1e6
+                         for j, k in enumerate(("doStep_us", "setReal_us", "getReal_us"))}
+        loop = _median([r[1] for r in runs])
+        n_pairs = sum(1 for _ in per) * 3  # timer pairs per step (upper bound)
+        loop_net = loop - n * n_pairs * tc  # the timers' own cost is not the master's
+        step_s = sum(p["doStep_us"] for p in per.values()) * n * 1e-6
+        fmi_s = sum(sum(p.values()) for p in per.values()) * n * 1e-6
+        overhead = 1.0 - step_s / loop_net
+        outside_fmi = 1.0 - fmi_s / loop_net
+        same = None
+        if "cosim" not in skip:
+            ref = run_cosim(D, paths)
+            same = bool(np.array_equal(ref.data, data, equal_nan=True))
+        for name, p in per.items():
+            show(f"  {name} per step", {"doStep_us": p["doStep_us"], "setReal_us": p["setReal_us"],
+                                        "getReal_us": p["getReal_us"]})
+        show("instrumented loop", {"wall_s": loop, "us_per_step": loop_net / n * 1e6,
+                                   "overhead_share": overhead,
+                                   "outside_fmi_share": outside_fmi,
+                                   "timer_ns": tc * 1e9, "identical_to_production": same})
+        st["per_fmu_us"] = per
+
+    if "monolithic" not in skip:
+        for method in filter(None, args.mono_methods.split(",")):
+            ws, cs, aw, err = [], [], None, None
+            for _ in range(R):
+                try:
+                    s, w, c = _timed(run_monolithic, D, method)
+                except Exception as exc:  # e.g. a method this version does not have
+                    err = f"{type(exc).__name__}: {exc}"[:120]
+                    break
+                ws.append(w)
+                cs.append(c)
+                aw = s["deck"]["aw_z"]
+            if err:
+                show(f"monolithic {method}", {"error": err})
+                continue
+            show(f"monolithic {method}", {"wall_s": _median(ws), "cpu_s": _median(cs),
+                                          "rtf": D / _median(ws), "deck_aw_z": aw,
+                                          "walls": ws, "rss_mb": _rss_mb()})
+
+    if "libcosim" not in skip:
+        with tempfile.TemporaryDirectory(prefix="bench_ssp_") as tmp:
+            ssp = export_ssp(D, tmp)
+            for pin in (False, True):
+                ws, cs, aw = [], [], None
+                for _ in range(R):
+                    s, w, c = _timed(run_libcosim, ssp, D, pin)
+                    ws.append(w)
+                    cs.append(c)
+                    aw = s["deck"]["aw_z"]
+                show("libcosim" + (" (1 core)" if pin else ""),
+                     {"wall_s": _median(ws), "cpu_s": _median(cs), "rtf": D / _median(ws),
+                      "deck_aw_z": aw, "walls": ws, "rss_mb": _rss_mb()})
+
+    if args.memory:
+        mem = {}
+        for path in ["cosim"] + [f"monolithic:{m}" for m in args.mono_methods.split(",") if m] \
+                + ["libcosim"]:
+            mem[path] = spawn_memory(path, D)
+            print(f"  peak RSS {path:22s} {D:g} s: {mem[path]}", flush=True)
+        mem["cosim_long"] = spawn_memory("cosim", args.memory_duration)
+        print(f"  peak RSS cosim {args.memory_duration:g} s drive: {mem['cosim_long']}", flush=True)
+        st["memory"] = mem
+
+    # ---- ratios and targets ------------------------------------------------------------------
+    print("ratios and issue-7 targets:")
+    cos = st.get("cosim", {}).get("wall_s")
+    lines = []
+    if cos:
+        lines.append(("real-time factor of the co-simulation (>= 20)", D / cos, D / cos >= 20))
+    if "instrumented loop" in st:
+        ov = st["instrumented loop"]["overhead_share"]
+        lines.append(("master overhead outside doStep (<= 0.25)", ov, ov <= 0.25))
+        lines.append(("master share outside any FMI call", st["instrumented loop"]["outside_fmi_share"], None))
+    for method in filter(None, args.mono_methods.split(",")):
+        mono = st.get(f"monolithic {method}", {}).get("wall_s")
+        if cos and mono:
+            r = cos / mono
+            lines.append((f"cosim / monolithic {method} (speed-up of the monolithic)", r, None))
+    mono_fast = st.get("monolithic fast", {}).get("wall_s")
+    mono_ref = st.get("monolithic DOP853", {}).get("wall_s")
+    if cos and mono_fast:
+        lines.append(("monolithic fast >= 10x faster than cosim", cos / mono_fast, cos / mono_fast >= 10))
+    if cos and mono_ref:
+        lines.append(("cosim within 5x of monolithic DOP853 (cosim/mono <= 5)", cos / mono_ref,
+                      cos / mono_ref <= 5))
+    for key in ("libcosim", "libcosim (1 core)"):
+        lc = st.get(key, {}).get("wall_s")
+        if cos and lc:
+            lines.append((f"{key} / cosim (>= 2)", lc / cos, lc / cos >= 2))
+    if "compare_speedup" in st:
+        lines.append(("compare --jobs 2 speed-up (>= 1.7)", st["compare_speedup"], st["compare_speedup"] >= 1.7))
+    if "memory" in st and "peak_rss_mb" in st["memory"].get("cosim_long", {}):
+        rss = st["memory"]["cosim_long"]["peak_rss_mb"]
+        lines.append((f"peak RSS of a {args.memory_duration:g} s drive, MB (< 500)", rss, rss < 500))
+    for text, value, ok in lines:
+        mark = "" if ok is None else ("  met" if ok else "  NOT met")
+        print(f"  {text:60s} {value:8.3f}{mark}")
+    report["ratios"] = [{"what": t, "value": v, "met": ok} for t, v, ok in lines]
+    report["load_after"] = _load()
+    print(f"load average after: {report['load_after']}")
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # pythonfmu's native library can corrupt the heap at interpreter shutdown (orchestrator.cli)
+    os._exit(code)

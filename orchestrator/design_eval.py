@@ -1,0 +1,190 @@
+"""One isolator design evaluated on the study roads: the unit of work of `optimize` and
+`study` (issue 6), shipped to process-pool or Dask workers by ``scaleout``.
+
+A design is {"Instance.param": value} on top of the scenario's fixed overrides. Per design:
+
+1. static check (no simulation): the isolator physics at rest gives each active mount's static
+   sag under its share of deck + patient (``IsolatorBase.static_sag``); ``static_mm`` is the
+   LARGEST (the constraint binds the most loaded mount). A design sagging more than
+   ``EvalSpec.skip_static_mm`` is not driven at all (it is infeasible whatever it does).
+2. one drive per random road (``EvalSpec.roads``) and optionally the bump, through the FMU
+   chain (backend "fmu", the reference), the monolithic reference ("monolithic") or the
+   linearised chain ("linear"), see ``orchestrator.screen``.
+3. metrics of each drive (``road_metrics``), with the definitions of
+   ``orchestrator.scenario.summarize``: η = (1 − a_w,z deck / a_w,z floor)·100 % (Wk, the
+   floor under the stretcher centre), pelvis a_w (Wk) and VDV (Wk, ISO 2631-1 6.3.2), peak
+   stroke = max |defl_z − defl_z(0)| over the mounts (the limiter acts on this travel),
+   limiter contacts; on the bump the shock metrics (peak deck / peak floor acceleration,
+   shock efficiency, peak relative displacement, settling time).
+
+Failures (a diverging run, a design the component refuses) never raise: the result has
+ok = False and the one-line error, and the optimiser penalises it.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stretcher_fmi.errors import StretcherError
+
+BACKENDS = ("fmu", "monolithic", "linear")
+OUTPUT_DT = 1e-3  # s, sample interval of the screens' outputs (1 kHz, as the FMU runs record)
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """What every design of a study is driven on (hashable, picklable)."""
+
+    isolator: str = "Damped"
+    roads: tuple = ("gravel", "asphalt")
+    duration: float = 20.0
+    step: float = 1e-3
+    overrides: tuple = ()            # fixed (("Instance.param", value), ...)
+    backend: str = "fmu"
+    bump: bool = False               # also drive over the default bump
+    bump_duration: float = 5.0
+    skip_static_mm: float | None = None
+    speed_kmh: float | None = None   # None: each road preset's speed
+
+    def scenario(self, road: str, design: dict, duration: float | None = None):
+        from .scenario import Scenario
+        ov = dict(self.overrides)
+        ov.update(design)
+        return Scenario(isolator=self.isolator, road=road, speed_kmh=self.speed_kmh,
+                        duration=float(duration or self.duration), step=self.step, overrides=ov)
+
+
+@dataclass
+class _Drive:
+    t: np.ndarray
+    get: callable  # label -> array or None
+
+
+def _fmu_drive(scenario, fmu_paths) -> _Drive:
+    from .scenario import run
+    res = run(scenario, fmu_paths=fmu_paths)
+    if res.partial:
+        raise KeyboardInterrupt
+    cols = {c: j for j, c in enumerate(res.columns)}
+    return _Drive(res.data[:, 0], lambda lab: res.data[:, cols[lab]] if lab in cols else None)
+
+
+def _screen_drive(scenario, backend) -> _Drive:
+    from . import screen
+    from .scenario import prepare
+    _, params = prepare(scenario)
+    fn = screen.linear_signals if backend == "linear" else screen.monolithic_signals
+    t, sig = fn(params, scenario.isolator, scenario.duration, OUTPUT_DT)
+    for label, arr in sig.items():
+        if not np.all(np.isfinite(arr)):
+            from stretcher_fmi.errors import DivergenceError
+            raise DivergenceError(f"{label} is non-finite ({backend} screen)")
+    return _Drive(t, sig.get)
+
+
+def road_metrics(drive: _Drive, clearance_m: float) -> dict:
+    """Comfort and travel metrics of one random-road drive (module docstring, item 3)."""
+    from stretcher_fmi.comfort.evaluate import apply_weighting, weighted_rms
+    from stretcher_fmi.comfort.metrics import vdv
+    t = drive.t
+    fs = 1.0 / (t[1] - t[0])
+    floor, deck, pelvis = (drive.get(x) for x in
+                           ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az"))
+    aw_f, aw_d = weighted_rms(floor, fs, "Wk"), weighted_rms(deck, fs, "Wk")
+    aw_p = weighted_rms(pelvis, fs, "Wk")
+    stroke, contacts = _travel(drive, clearance_m)
+    return {"efficiency_pct": (1.0 - aw_d / aw_f) * 100.0, "aw_floor": aw_f, "aw_deck": aw_d,
+            "aw_pelvis": aw_p, "vdv_pelvis": float(vdv(apply_weighting(pelvis, fs, "Wk"), fs)),
+            "stroke_mm": stroke * 1e3, "contacts": contacts}
+
+
+def _travel(drive: _Drive, clearance_m: float) -> tuple[float, int]:
+    """Peak |defl_z − defl_z(0)| over the mounts, and the entries into |·| > clearance."""
+    stroke, contacts = 0.0, 0
+    for i in range(1, 5):
+        d = drive.get(f"Isolator.defl{i}_z")
+        if d is None:
+            continue
+        dev = np.abs(d - d[0])
+        stroke = max(stroke, float(dev.max()))
+        c = drive.get(f"Isolator.limiter{i}_contact")
+        on = c > 0.5 if c is not None else dev > clearance_m
+        contacts += int(np.sum(on[1:] & ~on[:-1]))
+    return stroke, contacts
+
+
+def bump_metrics(drive: _Drive, clearance_m: float) -> dict:
+    from stretcher_fmi.comfort.evaluate import shock_metrics
+    t = drive.t
+    fs = 1.0 / (t[1] - t[0])
+    stroke, contacts = _travel(drive, clearance_m)
+    m = shock_metrics(drive.get("Vehicle.floor_az"), drive.get("Occupant.deck_az"), fs)
+    return {"shock_efficiency_pct": m["shock_efficiency_percent"], "peak_floor": m["peak_floor"],
+            "peak_deck": m["peak_deck"], "settling_time_s": m["settling_time_s"],
+            "stroke_mm": stroke * 1e3, "contacts": contacts}
+
+
+def static_state(spec: EvalSpec, design: dict) -> tuple[float, float]:
+    """(largest static sag of an active mount in mm, limiter clearance in mm), no run."""
+    from .components import physics_class
+    from .scenario import prepare
+    sc = spec.scenario(spec.roads[0] if spec.roads else "flat", design, duration=1.0)
+    system, params = prepare(sc)
+    cls = physics_class(system.elements["Isolator"].source)
+    iso = cls(**params["Isolator"])
+    iso.check_consistency()
+    sags = [s for s, on in zip(iso.static_sag(), iso._is_active) if on]
+    clearance = iso.p["limiter_clearance"] if iso.p["limiter_enabled"] else math.inf
+    return max(sags) * 1e3, clearance * 1e3
+
+
+def evaluate(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -> dict:
+    """Evaluate one design (module docstring); never raises for a failing design."""
+    t0 = time.perf_counter()
+    out = {"design": dict(design), "backend": spec.backend, "ok": True, "error": None,
+           "skipped": False, "static_mm": math.nan, "clearance_mm": math.nan,
+           "roads": {}, "bump": None}
+    try:
+        out["static_mm"], out["clearance_mm"] = static_state(spec, design)
+        if spec.skip_static_mm is not None and out["static_mm"] > spec.skip_static_mm:
+            out["skipped"] = True
+        else:
+            clr = out["clearance_mm"] * 1e-3
+            for road in spec.roads:
+                out["roads"][road] = road_metrics(_drive(spec, road, design, fmu_paths), clr)
+            if spec.bump:
+                drive = _drive(spec, "bump", design, fmu_paths, spec.bump_duration)
+                out["bump"] = bump_metrics(drive, clr)
+    except (StretcherError, ArithmeticError, ValueError, RuntimeError,
+            np.linalg.LinAlgError) as exc:
+        out["ok"] = False
+        out["error"] = f"{type(exc).__name__}: " + " ".join(str(exc).split())
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def _drive(spec, road, design, fmu_paths, duration=None) -> _Drive:
+    sc = spec.scenario(road, design, duration)
+    if spec.backend == "fmu":
+        return _fmu_drive(sc, fmu_paths)
+    return _screen_drive(sc, spec.backend)
+
+
+def evaluate_task(item, fmu_paths=None) -> dict:
+    """(design, spec) -> evaluate(...): the function the executors ship."""
+    design, spec = item
+    return evaluate(design, spec, fmu_paths)
+
+
+@dataclass
+class Batch:
+    """Designs to evaluate with one spec (kept for the executors' map)."""
+
+    spec: EvalSpec
+    designs: list = field(default_factory=list)
+
+    def items(self):
+        return [(d, self.spec) for d in self.designs]

@@ -1,0 +1,97 @@
+"""Faults during a run: Ctrl-C deferred to a step boundary, and fault injection for tests.
+
+Why defer Ctrl-C: the FMUs run Python code in this interpreter (pythonfmu), so a
+KeyboardInterrupt raised at an arbitrary bytecode lands inside an FMU call most of the time;
+pythonfmu turns it into fmi2Fatal and the run is lost. `deferred_interrupt()` replaces the
+SIGINT handler with one that only records the request; `InterruptCheck` (an observer of
+`master.Master.run`) raises KeyboardInterrupt at the next communication point, where every
+FMU is between calls and the results recorded so far are consistent. A second Ctrl-C while
+one is pending interrupts at once (the user insists).
+
+Fault injection (observers, picklable, for tests and for studies that want to probe their
+own failure handling): `Inject` overwrites an output buffer value at a given time (the
+next step feeds it to the connected inputs, e.g. a NaN makes the downstream FMU fail its
+step); `RaiseAt` raises a given exception at a given time.
+"""
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+
+from .master import Observer
+
+
+class InterruptCheck(Observer):
+    """Raises KeyboardInterrupt at the first communication point after a deferred Ctrl-C."""
+
+    def __init__(self):
+        self.pending = False
+
+    def check(self) -> None:
+        if self.pending:
+            raise KeyboardInterrupt
+
+    def sample(self, k, t, master):
+        if self.pending:
+            raise KeyboardInterrupt
+
+
+@contextmanager
+def deferred_interrupt():
+    """Context manager yielding an `InterruptCheck`; SIGINT only marks it pending.
+
+    Outside the main thread (where handlers cannot be installed) or when SIGINT is ignored,
+    the handler is left alone and the check never fires.
+    """
+    guard = InterruptCheck()
+    if threading.current_thread() is not threading.main_thread():
+        yield guard
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous in (signal.SIG_IGN, None):
+        yield guard
+        return
+
+    def handler(signum, frame):
+        if guard.pending:  # second Ctrl-C: do not wait for the step boundary
+            signal.signal(signal.SIGINT, previous)
+            raise KeyboardInterrupt
+        guard.pending = True
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield guard
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+class Inject(Observer):
+    """At the first communication point t >= at_time, set output `label` ("Instance.var",
+    which must be connected or requested) to `value` in the master's buffer."""
+
+    def __init__(self, label: str, at_time: float, value: float = float("nan")):
+        self.label, self.at_time, self.value = label, float(at_time), float(value)
+        self.fired = False
+
+    def start(self, master):
+        name, _, var = self.label.partition(".")
+        inst = master.by_name[name]
+        self._buf, self._idx = inst.out_buf, inst.out_index[var]
+
+    def sample(self, k, t, master):
+        if not self.fired and t >= self.at_time - 1e-12:
+            self._buf[self._idx] = self.value
+            self.fired = True
+
+
+class RaiseAt(Observer):
+    """Raises `exc` (an exception instance or class) at the first communication point
+    t >= at_time."""
+
+    def __init__(self, at_time: float, exc=KeyboardInterrupt):
+        self.at_time, self.exc = float(at_time), exc
+
+    def sample(self, k, t, master):
+        if t >= self.at_time - 1e-12:
+            raise self.exc

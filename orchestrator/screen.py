@@ -1,0 +1,181 @@
+"""Fast evaluation paths for design studies (issue 6): screens, not the reference.
+
+Two ways to get the recorded signals of one drive without the FMUs, both driven by the same
+Road physics (same seed, same profile) as the co-simulation:
+
+- ``monolithic_signals``: the monolithic reference (``stretcher_fmi.monolithic``), the whole
+  chain as one ODE, with its screening solver (method "fast": exact steps of the linear
+  Vehicle and Occupant, 1 ms): every nonlinearity (limiter, softening, two-stage kink,
+  skyhook clipping, QZS geometry) is kept. Within 0.05 efficiency points of the reference
+  DOP853 solution on the default roads, 2–5× faster.
+- ``linear_signals``: the chain linearised about its static equilibrium and solved exactly in
+  the frequency domain. x' = A x + B r, y = C x + D r with r the 8 road inputs (z, ż under
+  each wheel); Vehicle and Occupant are linear already (their matrices come from
+  ``monolithic.CoupledSystem``), the isolator's output map and state derivatives are
+  linearised by central differences (step 1e-7 m, m/s). With A = V Λ V⁻¹,
+  Y(ω) = C V diag(1/(jω − λ)) V⁻¹ B R(ω) + D R(ω), R the FFT of the sampled road, zero-padded
+  to twice the record so the product is a linear (not circular) convolution from the resting
+  start. About 0.1 s for a 20 s drive against 2–8 s for the other paths. EXACT for a linear
+  chain (Damped, linear WireRope, TwoStage while the stroke stays on one stage, SelfLevelling
+  below its rate limit, no limiter contact, no tyre lift-off); the tangent stiffness of a
+  softening rope or QZS mechanism at equilibrium otherwise. The skyhook law has no tangent
+  at rest (it switches with the sign of the velocities), so SemiActive is refused.
+
+Both return (t, signals) with signals keyed "Instance.output" like the master's recorder.
+Imports scipy (monolithic); not part of any FMU.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from stretcher_fmi.errors import InputError
+
+NOT_LINEARISABLE = ("SemiActive",)
+_H = 1e-7  # central-difference step of the isolator linearisation (m, m/s)
+LINEAR_OUTPUTS = ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az",
+                  "Occupant.head_az") + tuple(f"Isolator.defl{i}_z" for i in range(1, 5))
+
+
+def monolithic_signals(params: dict, isolator: str, duration: float, output_dt: float = 1e-3):
+    """The monolithic reference with screening tolerances (module docstring)."""
+    from stretcher_fmi.monolithic import simulate_monolithic
+    return simulate_monolithic(params, duration, output_dt, isolator, method="fast")
+
+
+def _key(d: dict) -> tuple:
+    return tuple(sorted((k, str(v)) for k, v in d.items()))
+
+
+@lru_cache(maxsize=8)
+def _road_samples(road_key: tuple, duration: float, dt: float) -> np.ndarray:
+    """Road outputs (n, 8) at t = k·dt from the Road physics, offsets at t = 0 removed
+    (the chain starts at rest on the road as Vehicle.initialize does)."""
+    from stretcher_fmi.road import Road
+    road = Road()
+    road.set_parameters({k: _num(v) for k, v in road_key})
+    road.check_parameters()
+    road.setup()
+    road.reset()
+    n = int(round(duration / dt)) + 1
+    rows = np.array([road.output_map(k * dt, [], []) for k in range(n)], float)
+    rows[:, :4] -= rows[0, :4]
+    return rows
+
+
+def _num(v):
+    try:
+        f = float(v)
+    except ValueError:
+        return v
+    return int(f) if f.is_integer() and "." not in v and "e" not in v.lower() else f
+
+
+def _jacobian(fun, z0: np.ndarray) -> np.ndarray:
+    cols = []
+    for j in range(len(z0)):
+        zp, zm = z0.copy(), z0.copy()
+        zp[j] += _H
+        zm[j] -= _H
+        cols.append((np.asarray(fun(zp.tolist()), float) - np.asarray(fun(zm.tolist()), float))
+                    / (2.0 * _H))
+    return np.array(cols).T
+
+
+class LinearChain:
+    """State-space matrices of the chain linearised about its static equilibrium."""
+
+    def __init__(self, params: dict, isolator: str):
+        from stretcher_fmi.monolithic import CoupledSystem
+        if isolator in NOT_LINEARISABLE:
+            raise InputError(f"the linear screen cannot represent {isolator} (its law has no "
+                             f"tangent at rest); use --screen monolithic")
+        p = {k: dict(v) for k, v in params.items()}
+        p["Road"] = {"road_type": 4, "duration": 1.0}  # the road enters as samples only
+        cs = CoupledSystem(p, isolator)
+        if not cs.fast:
+            raise InputError("the linear screen needs symmetric vehicle dampers "
+                             "(Vehicle.damper_rebound_ratio = 1)")
+        iso = cs.isolator
+        nv, no, ni = cs.nv, cs.no, cs.ni
+        n = nv + no
+        u0 = np.asarray(cs._p, float)
+        nu = len(u0)
+        z0 = np.concatenate([u0, np.zeros(ni)])
+        Jy = _jacobian(lambda z: iso.output_map(0.0, z[nu:], z[:nu]), z0)
+        Yu, Yx = Jy[:, :nu], Jy[:, nu:]
+        m = len(cs._force_idx)
+        W, P = cs._W, cs._P
+        Wx, Wr, Wf = W[:, :n], W[:, n:n + 8], W[:, n + 8:n + 8 + m]
+        Fu, Fx = Yu[cs._force_idx], Yx[cs._force_idx]
+        N = n + ni
+        A = np.zeros((N, N))
+        B = np.zeros((N, 8))
+        A[:n, :n] = Wx + Wf @ Fu @ P
+        A[:n, n:] = Wf @ Fx
+        B[:n] = Wr
+        if ni:
+            Jd = _jacobian(lambda z: iso.derivatives(0.0, z[nu:], z[:nu]), z0)
+            A[n:, :n] = Jd[:, :nu] @ P
+            A[n:, n:] = Jd[:, nu:]
+        # the force-dependent part of an output row r·[..., f, ...] in terms of the states
+        Fs = np.hstack([Fu @ P, Fx])  # f − f0 = Fs·x
+        veh, occ = cs.vehicle.output_names(), cs.occupant.output_names()
+        iso_out = iso.output_names()
+        y0 = iso.output_map(0.0, [0.0] * ni, u0.tolist())
+        C, D, self.offsets = [], [], {}
+        for label in LINEAR_OUTPUTS:
+            inst, _, name = label.partition(".")
+            c, d = np.zeros(N), np.zeros(8)
+            if inst == "Vehicle":
+                r = cs._Wv[veh.index(name)]
+                c[:nv], d[:] = r[:nv], r[nv:nv + 8]
+                c -= r[nv + 8:nv + 8 + m] @ Fs  # the floor gets −f
+            elif inst == "Occupant":
+                r = cs._Wo[occ.index(name)]
+                c[nv:n] = r[:no]
+                c += r[no:no + m] @ Fs
+            else:  # isolator deflection: its static (total) value is added back
+                k = iso_out.index(name)
+                c[:n], c[n:] = Yu[k] @ P, Yx[k]
+                self.offsets[label] = float(y0[k])
+            C.append(c)
+            D.append(d)
+        # states with no dynamics and no coupling (idle Bouc-Wen or segment states) carry
+        # a zero eigenvalue and nothing else: drop them
+        keep = np.array([A[k].any() or A[:, k].any() or B[k].any() for k in range(N)])
+        self.A, self.B = A[np.ix_(keep, keep)], B[keep]
+        self.C, self.D = np.array(C)[:, keep], np.array(D)
+        self.labels = LINEAR_OUTPUTS
+
+    def eigenvalues(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A)
+
+    def response(self, R: np.ndarray, dt: float) -> np.ndarray:
+        """Outputs (n_out, n) for road samples R (n, 8) from rest (module docstring)."""
+        n = R.shape[0]
+        nfft = 2 * n
+        Rf = np.fft.rfft(R, nfft, axis=0).T
+        s = 2j * np.pi * np.fft.rfftfreq(nfft, dt)
+        lam, V = np.linalg.eig(self.A)
+        if lam.real.max() >= 0.0 and np.abs(lam).min() > 1e-9:
+            raise InputError(f"the linearised chain is unstable (eigenvalue "
+                             f"{lam[np.argmax(lam.real)]:.3g} 1/s)")
+        Q = np.linalg.solve(V, self.B) @ Rf
+        den = s[None, :] - lam[:, None]
+        den[np.abs(den) < 1e-12] = 1e-12  # a decoupled zero mode at ω = 0 carries nothing
+        Y = (self.C @ V) @ (Q / den) + self.D @ Rf
+        return np.fft.irfft(Y, nfft, axis=1)[:, :n]
+
+
+def linear_signals(params: dict, isolator: str, duration: float, output_dt: float = 1e-3):
+    """The linearised chain on the scenario's road (module docstring)."""
+    chain = LinearChain(params, isolator)
+    R = _road_samples(_key(params["Road"]), float(duration), float(output_dt))
+    y = chain.response(R, output_dt)
+    t = output_dt * np.arange(R.shape[0])
+    out = {lab: y[k] for k, lab in enumerate(chain.labels)}
+    for lab, off in chain.offsets.items():
+        out[lab] = out[lab] + off
+    return t, out

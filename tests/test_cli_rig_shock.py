@@ -1,0 +1,88 @@
+"""`stretcher-fmi rig` and `stretcher-fmi shock` through subprocess, as a user would."""
+import csv
+import json
+import math
+
+import pytest
+from scipy.optimize import brentq
+
+from conftest import run_cli
+
+
+def test_rig_sine_two_variants_csv_plot_json(tmp_path, fmu_paths):
+    out = tmp_path / "rig"
+    p = run_cli("rig", "--isolator", "Damped", "--isolator", "WireRope", "--freqs", "2:8:3",
+                "--amplitude", "0.2", "--jobs", "2", "--json", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    assert json.loads((out / "rig.json").read_text())["curves"] == rep["curves"]
+    assert [c["variant"] for c in rep["curves"]] == ["Damped", "WireRope"]
+    assert (out / "transmissibility.png").stat().st_size > 0
+    rows = list(csv.DictReader((out / "transmissibility.csv").open()))
+    assert len(rows) == 6 and {r["variant"] for r in rows} == {"Damped", "WireRope"}
+    # WireRope at small amplitude: linear about its static point, with the tangent stiffness
+    # of the softening law k·[r + (1 − r)(1 + (D/d_s)²)^(−3/2)] (kz = 30 kN/m, r = 0.5,
+    # d_s = 30 mm) at the static sag D under 115 kg / 4; cz = 150 N s/m per mount
+    kz, r, ds, W = 30000.0, 0.5, 0.03, 115.0 * 9.81 / 4
+    D = brentq(lambda d: kz * (r * d + (1 - r) * d / math.sqrt(1 + (d / ds) ** 2)) - W, 0, 1)
+    kt = kz * (r + (1 - r) * (1 + (D / ds) ** 2) ** -1.5)
+    k, c, m, w = 4 * kt, 4 * 150.0, 115.0, 2 * math.pi * 8.0
+    wr = [r for r in rows if r["variant"] == "WireRope" and float(r["frequency_hz"]) == 8.0][0]
+    assert float(wr["T_deck"]) == pytest.approx(abs((k + 1j * w * c) / (k - m * w * w + 1j * w * c)),
+                                                rel=0.02)
+    wire = rep["curves"][1]
+    assert wire["seat"] > 0 and wire["resonance"]["frequency_hz"] is not None
+
+
+def test_rig_random_table_and_files(tmp_path, fmu_paths):
+    out = tmp_path / "rr"
+    p = run_cli("rig", "--isolator", "Damped", "--input", "random", "--freqs", "1:20",
+                "--record", "16", "--amplitude", "0.5", "--no-plots", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "coherence" in p.stdout and "SEAT" in p.stdout
+    rep = json.loads((out / "rig.json").read_text())
+    c = rep["curves"][0]
+    # the r.m.s. of the replayed floor is the requested one (Rig's deterministic spectrum)
+    assert c["floor_rms"] == pytest.approx(0.5, rel=0.02)
+    assert (out / "rig_input_psd_1.csv").exists()
+
+
+def test_shock_table_json_and_plot(tmp_path, fmu_paths):
+    out = tmp_path / "sh"
+    p = run_cli("shock", "--isolator", "Damped,TwoStage", "--profile", "pit", "--height", "30",
+                "--length", "1", "--speed", "20", "--jobs", "2", "--duration", "3", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "shock eff. %" in p.stdout and "68.69" in p.stdout
+    rep = json.loads((out / "shock.json").read_text())
+    assert set(rep["variants"]) == {"Damped", "TwoStage"}
+    for f in rep["variants"].values():
+        assert f["shock_efficiency_pct"] == pytest.approx(
+            100 * (1 - f["peak_deck_acc"] / f["peak_floor_acc"]))
+        assert f["peak_relative_displacement_mm"] > 0
+    assert (out / "shock_time_histories.png").stat().st_size > 0
+    header = (out / "shock.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["time", "floor_az:Damped", "deck_az:Damped"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["rig", "--freqs=-1:20:10"], "outside"),
+    (["rig", "--freqs", "-1:20:10"], "--freqs"),  # argparse takes it for an option
+    (["rig", "--freqs", "5:2:10"], "F1 < F2"),
+    (["rig", "--freqs", "3:3:4"], "F1 < F2"),
+    (["rig", "--amplitude", "0"], "--amplitude"),
+    (["rig", "--amplitude", "1,-2"], "--amplitude"),
+    (["rig", "--isolator", "Spring"], "unknown isolator"),
+    (["rig", "--input", "random", "--psd", "floor-of:bump"], "random road"),
+    (["rig", "--input", "random", "--psd", "/nonexistent.csv"], "psd"),
+    (["rig", "--set", "Vehicle.amplitud=2"], "no parameter"),
+    (["shock", "--profile", "ramp"], "unknown profile"),
+    (["shock", "--height", "0"], "--height"),
+    (["shock", "--speed", "-3"], "--speed"),
+    (["shock", "--isolator", "Damped", "--set", "Road.bump_height=9"], "bump_height"),
+])
+def test_bad_input_one_line_exit_2(args, message, tmp_path):
+    p = run_cli(*args, "--out", str(tmp_path / "never"), timeout=120)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], p.stderr
+    assert not (tmp_path / "never").exists()

@@ -1,0 +1,323 @@
+"""Bad input across commands: exit code 2, one line naming the culprit, no traceback, no
+output written; `--debug` shows the traceback.
+
+Each case runs the CLI in a subprocess, as a user would; the cases run a few at a time in
+a module fixture (a thread pool over subprocesses), each test then checks its own case.
+"""
+import math
+import os
+import subprocess
+import sys
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(*args, cwd=None, timeout=300):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, cwd=cwd or ROOT, env=env)
+
+
+# ---- input files ----------------------------------------------------------------------------
+def write(path, text):
+    path.write_text(text)
+    return path
+
+
+def signal_csv(path, fs=200.0, duration=20.0, edit=None, header=("time", "pelvis_az", "head_az")):
+    rows = [[f"{i / fs:.6f}", f"{0.8 * math.sin(2 * math.pi * 5 * i / fs):.9f}",
+             f"{0.5 * math.sin(2 * math.pi * 10 * i / fs):.9f}"] for i in range(int(duration * fs))]
+    if edit:
+        edit(rows)
+    return write(path, ",".join(header) + "\n" + "".join(",".join(r) + "\n" for r in rows))
+
+
+def axle_csv(path, fs=200.0, duration=10.0, edit=None, header=("time", "fl", "fr", "rl", "rr")):
+    rows = [[f"{i / fs:.6f}"] + [f"{math.sin(2 * math.pi * 2 * i / fs + k):.9f}" for k in range(4)]
+            for i in range(int(duration * fs))]
+    if edit:
+        edit(rows)
+    return write(path, ",".join(header) + "\n" + "".join(",".join(r) + "\n" for r in rows))
+
+
+def make_ssp(base: Path, out: Path, ssd=None, ssv=None, drop=()):
+    """A copy of the archive `base` with the .ssd text edited by ssd(text), .ssv files by
+    ssv[name](text), and members in `drop` left out."""
+    with zipfile.ZipFile(base) as src, zipfile.ZipFile(out, "w") as dst:
+        for name in src.namelist():
+            if name in drop:
+                continue
+            data = src.read(name)
+            if name == "SystemStructure.ssd" and ssd:
+                data = ssd(data.decode()).encode()
+            stem = Path(name).stem
+            if name.endswith(".ssv") and ssv and stem in ssv:
+                data = ssv[stem](data.decode()).encode()
+            dst.writestr(name, data)
+    return out
+
+
+def once(text, old, new):
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+def ssv_param(text, name, new_value_xml):
+    """Replace (or add) the typed value element of parameter `name` in an .ssv text."""
+    if f'<ssv:Parameter name="{name}">' not in text:
+        return once(text, "</ssv:Parameters>",
+                    f'<ssv:Parameter name="{name}">{new_value_xml}</ssv:Parameter></ssv:Parameters>')
+    start = text.index(f'<ssv:Parameter name="{name}">')
+    a = text.index("<ssv:", start + 5)
+    b = text.index("/>", a) + 2
+    return text[:a] + new_value_xml + text[b:]
+
+
+FIRST_CONN = 'startElement="Road" startConnector="wheel_fl_z" endElement="Vehicle" endConnector="wheel_fl_z"'
+
+
+def ssp_cases(base):
+    """(id, archive builder(tmp) -> path, expected substrings). The archive is run with
+    `run --system`."""
+    return [
+        ("ssp: missing FMU in the archive",
+         lambda t: make_ssp(base, t / "a.ssp", drop={"resources/WireRope.fmu"}),
+         ["a.ssp", "resources/WireRope.fmu", "does not contain"]),
+        ("ssp: connection to an unknown component",
+         lambda t: make_ssp(base, t / "b.ssp", ssd=lambda s: once(s, 'endElement="Vehicle"', 'endElement="Trolley"')),
+         ["unknown component 'Trolley'"]),
+        ("ssp: connection to an unknown variable",
+         lambda t: make_ssp(base, t / "c.ssp", ssd=lambda s: once(s, 'startConnector="wheel_fl_z"', 'startConnector="wheel_fl_q"')),
+         ["'wheel_fl_q' is not an output of Road"]),
+        ("ssp: connection into an output",
+         lambda t: make_ssp(base, t / "c2.ssp", ssd=lambda s: once(s, 'endConnector="wheel_fl_z"', 'endConnector="floor_az"')),
+         ["'floor_az' is not an input of Vehicle"]),
+        ("ssp: dangling connection (no endConnector)",
+         lambda t: make_ssp(base, t / "d.ssp", ssd=lambda s: once(s, FIRST_CONN, 'startElement="Road" startConnector="wheel_fl_z" endElement="Vehicle"')),
+         ["SystemStructure.ssd", "dangling", "no endConnector"]),
+        ("ssp: input connected twice",
+         lambda t: make_ssp(base, t / "e.ssp", ssd=lambda s: once(s, FIRST_CONN + " />", FIRST_CONN + " />\n<ssd:Connection " + FIRST_CONN.replace('startConnector="wheel_fl_z"', 'startConnector="wheel_fr_z"') + " />")),
+         ["input Vehicle.wheel_fl_z is already connected from Road.wheel_fl_z"]),
+        ("ssp: non-numeric connection factor",
+         lambda t: make_ssp(base, t / "f.ssp", ssd=lambda s: once(s, 'factor="-1.0"', 'factor="minus one"')),
+         ["factor 'minus one' is not a number"]),
+        ("ssp: unsupported connection offset",
+         lambda t: make_ssp(base, t / "f2.ssp", ssd=lambda s: once(s, 'offset="0.0"', 'offset="0.5"')),
+         ["offset is not supported"]),
+        ("ssp: non-numeric stop time",
+         lambda t: make_ssp(base, t / "g.ssp", ssd=lambda s: s.replace('stopTime="', 'stopTime="x', 1)),
+         ["DefaultExperiment stopTime", "is not a number"]),
+        ("ssp: component listed twice",
+         lambda t: make_ssp(base, t / "g2.ssp", ssd=lambda s: once(s, 'name="Vehicle" type', 'name="Road" type')),
+         ["component 'Road' appears twice"]),
+        ("ssp: .ssd is not XML",
+         lambda t: make_ssp(base, t / "h.ssp", ssd=lambda s: s[: len(s) // 2]),
+         ["SystemStructure.ssd", "not a valid .ssd XML"]),
+        ("ssv: wrong type (a String for a Real parameter)",
+         lambda t: make_ssp(base, t / "i.ssp", ssv={"Occupant": lambda s: ssv_param(s, "patient_mass", '<ssv:String value="75" />')}),
+         ["Occupant.patient_mass", "str value '75' for a real parameter", ".ssv"]),
+        ("ssv: value that is not a number",
+         lambda t: make_ssp(base, t / "j.ssp", ssv={"Occupant": lambda s: ssv_param(s, "patient_mass", '<ssv:Real value="heavy" />')}),
+         ["Occupant.ssv", "patient_mass", "'heavy' is not a valid Real"]),
+        ("ssv: value out of range",
+         lambda t: make_ssp(base, t / "k.ssp", ssv={"Occupant": lambda s: ssv_param(s, "patient_mass", '<ssv:Real value="400" />')}),
+         ["patient_mass", "outside its range", ".ssv"]),
+        ("ssv: negative stiffness",
+         lambda t: make_ssp(base, t / "k2.ssp", ssv={"Isolator": lambda s: ssv_param(s, "kz", '<ssv:Real value="-30000" />')}),
+         ["Isolator (WireRope)", "'kz'", "outside its range"]),
+        ("ssv: unknown parameter",
+         lambda t: make_ssp(base, t / "l.ssp", ssv={"Occupant": lambda s: s.replace('name="patient_mass"', 'name="patient_weight"')}),
+         ["Occupant (Occupant) has no parameter 'patient_weight'"]),
+        ("ssv: parameter without a value",
+         lambda t: make_ssp(base, t / "m.ssp", ssv={"Occupant": lambda s: ssv_param(s, "deck_mass", "<ssv:Real />")}),
+         ["Occupant.ssv", "parameter 'deck_mass' has no typed value"]),
+        ("ssv: not XML",
+         lambda t: make_ssp(base, t / "n.ssp", ssv={"Vehicle": lambda s: "<ssv:ParameterSet"}),
+         ["Vehicle.ssv", "not a valid .ssv XML"]),
+        ("ssv: parameter set missing from the archive",
+         lambda t: make_ssp(base, t / "o.ssp", drop={"resources/Road.ssv"}),
+         ["Road.ssv", "parameter set file not found"]),
+        ("ssp: not a zip archive",
+         lambda t: write(t / "p.ssp", "not a zip"),
+         ["p.ssp", "not an SSP archive"]),
+        ("ssp: archive without SystemStructure.ssd",
+         lambda t: make_ssp(base, t / "q.ssp", drop={"SystemStructure.ssd"}),
+         ["q.ssp", "no SystemStructure.ssd"]),
+    ]
+
+
+def _sig(name, **kw):
+    return lambda t: signal_csv(t / name, **kw)
+
+
+def _drop_row(k):
+    return lambda rows: rows.pop(k)
+
+
+def _cell(r, c, v):
+    def edit(rows):
+        rows[r][c] = v
+    return edit
+
+
+def _swap_time(rows):
+    rows[50][0], rows[51][0] = rows[51][0], rows[50][0]
+
+
+def _repeat_time(rows):
+    rows[60][0] = rows[59][0]
+
+
+CSV_CASES = [  # (id, builder, extra args, expected): `evaluate FILE.csv`
+    ("csv: missing column", _sig("a.csv"), ["--column", "seat_z"], ["a.csv", "no column 'seat_z'"]),
+    ("csv: non-numeric cell", _sig("b.csv", edit=_cell(100, 1, "oops")), [], ["b.csv", "line 102", "'pelvis_az'", "oops"]),
+    ("csv: empty cell", _sig("b2.csv", edit=_cell(10, 2, "")), [], ["b2.csv", "line 12", "'head_az'", "is empty"]),
+    ("csv: NaN", _sig("c.csv", edit=_cell(20, 2, "nan")), [], ["c.csv", "line 22", "'head_az'", "not a finite number"]),
+    ("csv: inf", _sig("d.csv", edit=_cell(30, 1, "-inf")), [], ["d.csv", "line 32", "'pelvis_az'", "not a finite number"]),
+    ("csv: time decreases", _sig("e.csv", edit=_swap_time), [], ["e.csv", "'time'", "decreases"]),
+    ("csv: time repeats", _sig("f.csv", edit=_repeat_time), [], ["f.csv", "'time'", "repeats"]),
+    ("csv: irregular sample rate", _sig("g.csv", edit=_drop_row(300)), [], ["g.csv", "irregular sampling"]),
+    ("csv: sample rate too low", _sig("h.csv", fs=1.0, duration=60.0), [], ["h.csv", "sample rate 1 Hz is too low"]),
+    ("csv: negative --fs", _sig("i2.csv", header=("seat_z", "pelvis_az", "head_az")), ["--fs", "-5"], ["i2.csv", "sample rate must be positive"]),
+    ("csv: zero --fs", _sig("i.csv", header=("seat_z", "pelvis_az", "head_az")), ["--fs", "0"], ["i.csv", "sample rate must be positive"]),
+    ("csv: too short", _sig("j.csv", duration=5.0), [], ["j.csv", "too short", "0.5 Hz"]),
+    ("csv: one data row", _sig("k.csv", duration=0.005), [], ["k.csv", "1 data row(s)"]),
+    ("csv: empty file", lambda t: write(t / "l.csv", "\n# only a comment\n"), [], ["l.csv", "is empty"]),
+    ("csv: missing file", lambda t: t / "absent.csv", [], ["absent.csv"]),
+]
+
+
+def _axle(name, **kw):
+    return lambda t: axle_csv(t / name, **kw)
+
+
+ROAD_CSV_CASES = [  # (id, builder, expected): `run --road csv:FILE`
+    ("road csv: missing column", _axle("ra.csv", header=("time", "fl", "fr", "rl", "rear")), ["ra.csv", "missing column 'rr'"]),
+    ("road csv: non-numeric", _axle("rb.csv", edit=_cell(40, 3, "x1")), ["rb.csv", "column 'rl'", "not a number"]),
+    ("road csv: NaN", _axle("rc.csv", edit=_cell(41, 1, "NaN")), ["rc.csv", "column 'fl'", "NaN or infinite"]),
+    ("road csv: time not increasing", _axle("rd.csv", edit=_repeat_time), ["rd.csv", "time not strictly increasing"]),
+    ("road csv: irregular time step", _axle("re.csv", edit=_drop_row(500)), ["re.csv", "time step not uniform"]),
+    ("road csv: too short", _axle("rf.csv", duration=3.0), ["rf.csv", "too short"]),
+]
+
+RANGE_CASES = [  # (id, argv, expected)
+    ("run --step 0", ["run", "--step", "0"], ["--step", "positive"]),
+    ("run --step -1e-3", ["run", "--step", "-1e-3"], ["--step", "positive"]),
+    ("run --step inf", ["run", "--step", "inf"], ["--step"]),
+    ("run --step too large", ["run", "--step", "0.1"], ["--step 0.1", "too large"]),
+    ("run --duration 0", ["run", "--duration", "0"], ["--duration", "positive"]),
+    ("run --duration -5", ["run", "--duration", "-5"], ["--duration", "positive"]),
+    ("run --duration nan", ["run", "--duration", "nan"], ["--duration"]),
+    ("run --duration shorter than the step", ["run", "--duration", "0.0005"], ["--duration 0.0005", "shorter than one --step"]),
+    ("run --duration below the road's minimum", ["run", "--duration", "0.05"], ["Road", "'duration'", "outside its range"]),
+    ("run --duration too long for the road table", ["run", "--duration", "3600"], ["Road", "'duration'", "table cells"]),
+    ("run --speed 0", ["run", "--speed", "0"], ["--speed", "positive"]),
+    ("run --speed -30", ["run", "--speed", "-30"], ["--speed", "positive"]),
+    ("run --speed 0.5", ["run", "--speed", "0.5"], ["--speed", "[1, 250]"]),
+    ("run --speed 900", ["run", "--speed", "900"], ["--speed", "900"]),
+    ("compare --step 0", ["compare", "Damped", "--step", "0"], ["--step"]),
+    ("compare --duration -1", ["compare", "Damped", "--duration", "-1"], ["--duration"]),
+    ("compare --speed 0", ["compare", "Damped", "--speed", "0"], ["--speed"]),
+    ("compare --jobs 0", ["compare", "Damped", "--jobs", "0"], ["--jobs"]),
+    ("params --speed -1", ["params", "--speed", "-1"], ["--speed"]),
+    ("export-ssp --step 0", ["export-ssp", "x.ssp", "--step", "0"], ["--step"]),
+    ("export-ssp --duration 0.01", ["export-ssp", "x.ssp", "--duration", "0.01"], ["Road", "'duration'"]),
+    ("evaluate --fs abc", ["evaluate", "absent.csv", "--fs", "abc"], ["--fs", "invalid float value"]),
+]
+
+SET_CASES = [  # (id, --set value, expected), on `run` and (last two) `compare`
+    ("--set unknown parameter", "Occupant.patient_weight=80", ["Occupant (Occupant) has no parameter 'patient_weight'"]),
+    ("--set not a number", "Occupant.patient_mass=heavy", ["'patient_mass' must be a number", "'heavy'"]),
+    ("--set out of range", "Occupant.patient_mass=400", ["'patient_mass' = 400 is outside its range [0, 300]"]),
+    ("--set negative mass", "Occupant.deck_mass=-40", ["'deck_mass' = -40 is outside its range"]),
+    ("--set negative stiffness", "Isolator.kz=-3000", ["Isolator (", "'kz' = -3000 is outside its range"]),
+    ("--set NaN", "Occupant.patient_mass=nan", ["'patient_mass' must be finite"]),
+    ("--set infinite stiffness", "Isolator.kz=inf", ["'kz' must be finite"]),
+    ("--set non-integer for an integer", "Road.road_class=2.5", ["'road_class'"]),
+    ("--set unknown instance", "Trolley.mass=3", ["--set Trolley.mass", "INSTANCE one of"]),
+    ("--set without a value", "Occupant.patient_mass", ["--set 'Occupant.patient_mass'", "INSTANCE.PARAM=VALUE"]),
+    ("--set missing csv road file", "Road.road_type=3", ["csv_path", "empty"]),
+]
+
+
+def all_cases(base):
+    """id -> (argv builder(tmp) -> argv, expected substrings)."""
+    cases = {}
+    for cid, build, expect in ssp_cases(base):
+        cases[cid] = (lambda t, b=build: ["run", "--system", b(t), "--duration", "1", "--no-plots",
+                                           "--out", t / "out"], expect)
+    for cid, build, extra, expect in CSV_CASES:
+        cases[cid] = (lambda t, b=build, e=extra: ["evaluate", b(t), "--no-plot", *e], expect)
+    for cid, build, expect in ROAD_CSV_CASES:
+        cases[cid] = (lambda t, b=build: ["run", "--road", f"csv:{b(t)}", "--duration", "1",
+                                           "--no-plots", "--out", t / "out"], expect)
+    for cid, argv, expect in RANGE_CASES:
+        extra = ["--no-plots"] if argv[0] == "run" else []
+        out = ["--out", "OUT"] if argv[0] in ("run", "compare") else []
+        cases[cid] = (lambda t, a=argv, x=extra + out: [str(v).replace("OUT", str(t / "out")) for v in a + x], expect)
+    for cid, value, expect in SET_CASES:
+        cases[f"run {cid}"] = (lambda t, v=value: ["run", "--set", v, "--duration", "1", "--no-plots",
+                                                    "--out", t / "out"], expect)
+    for cid, value, expect in SET_CASES[2:5]:
+        cases[f"compare {cid}"] = (lambda t, v=value: ["compare", "Damped", "WireRope", "--set", v,
+                                                        "--duration", "1", "--out", t / "out"], expect)
+    return cases
+
+
+CASE_IDS = ([c[0] for c in ssp_cases(Path("x"))] + [c[0] for c in CSV_CASES]
+            + [c[0] for c in ROAD_CSV_CASES] + [c[0] for c in RANGE_CASES]
+            + [f"run {c[0]}" for c in SET_CASES] + [f"compare {c[0]}" for c in SET_CASES[2:5]])
+
+
+@pytest.fixture(scope="module")
+def base_ssp(tmp_path_factory, fmu_paths):
+    out = tmp_path_factory.mktemp("base") / "base.ssp"
+    p = cli("export-ssp", out, "--duration", "2")
+    assert p.returncode == 0, p.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def outcomes(base_ssp, tmp_path_factory):
+    """Every case run once, a few at a time: id -> (CompletedProcess, tmp dir, expected)."""
+    cases = all_cases(base_ssp)
+
+    def one(cid):
+        tmp = tmp_path_factory.mktemp("case")
+        argv, expect = cases[cid]
+        return cid, (cli(*argv(tmp), cwd=tmp), tmp, expect)
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        return dict(pool.map(one, cases))
+
+
+def test_the_table_has_at_least_30_bad_inputs_across_commands():
+    assert len(CASE_IDS) == len(set(CASE_IDS)) >= 30
+    commands = {cid.split()[0] for cid in CASE_IDS}
+    assert len(CASE_IDS) >= 60 and {"ssp:", "ssv:", "csv:", "road", "run", "compare"} <= commands
+
+
+@pytest.mark.parametrize("cid", CASE_IDS)
+def test_bad_input_is_one_clear_line_with_exit_code_2(outcomes, cid):
+    proc, tmp, expect = outcomes[cid]
+    err = proc.stderr.strip()
+    assert proc.returncode == 2, (proc.returncode, err[-2000:])
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1, err
+    for word in expect:
+        assert word in err, (word, err)
+    written = [p for p in (tmp / "out").rglob("*")] if (tmp / "out").exists() else []
+    assert written == [], written  # nothing written for a bad input
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    p = cli("--debug", "run", "--set", "Occupant.patient_mass=heavy", "--duration", "1", cwd=tmp_path)
+    assert p.returncode != 0
+    assert "Traceback" in p.stderr and "ParameterError" in p.stderr and "heavy" in p.stderr
+    csv = signal_csv(tmp_path / "nan.csv", edit=_cell(20, 2, "nan"))
+    p = cli("--debug", "evaluate", csv, "--no-plot", cwd=tmp_path)
+    assert "Traceback" in p.stderr and "InputError" in p.stderr and "nan.csv" in p.stderr
