@@ -203,8 +203,8 @@ def run_libcosim(ssp, duration, pin=False):
             os.sched_setaffinity(0, old)
     cols = ["time"] + list(RECORDED)
     n = len(out[cols[1]])
-    # time from the sample index: interop's "time" column is not in seconds (libcosimpy
-    # 0.0.x already returns seconds, which run_libcosim scales by 1e-9 once more)
+    # time from the sample index: run_libcosim's "time" column is not in seconds with the
+    # installed libcosimpy (its samples come out 1e-9 s apart), which would break fs
     data = np.column_stack([DEFAULT_STEP * np.arange(n)] + [out[c] for c in cols[1:]])
     return _summary_of(cols, data, duration, 1.0)
 

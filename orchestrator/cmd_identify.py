@@ -4,8 +4,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
-
 from stretcher_fmi.errors import InputError
 
 from .cli_common import parse_overrides

@@ -11,6 +11,8 @@ from .output import default_out_dir, table, to_json, write_figure, write_json
 from .scenario import DEFAULT_STEP
 from .system import ISOLATOR_VARIANTS
 
+MAX_ROWS = 15
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -137,23 +139,31 @@ def print_report(rep: dict) -> None:
               f"within the limiter clearance); widen the bounds or the limits")
         return
     screened = bool(cfg["screen"])
+    objs = [o for o in cfg["objectives"] if o != "static"]
     head = ["#", "design"]
-    for o in cfg["objectives"]:
+    for o in objs:
         head += [f"{o} ({cfg['screen']})", f"{o} (FMU)"] if screened else [o]
     head += ["static mm", "stroke mm" + (" (FMU)" if screened else ""), "feasible"]
+    best = rep["best"]
+    shown = list(range(len(best)))
+    if len(best) > MAX_ROWS:  # the re-run designs and an even spread along the front
+        spread = {round(k * (len(best) - 1) / (MAX_ROWS - 1)) for k in range(MAX_ROWS)}
+        shown = sorted(spread | {k for k, b in enumerate(best) if b.get("fmu") and screened})
     rows = []
-    for k, b in enumerate(rep["best"], 1):
+    for k in shown:
+        b = best[k]
         main_ = b.get("screen") or b.get("fmu")
         fmu = b.get("fmu") if screened else None
-        row = [k, _fmt_design(b["design"])]
-        for o in cfg["objectives"]:
+        row = [k + 1, _fmt_design(b["design"])]
+        for o in objs:
             row += [main_[o], fmu[o] if fmu else math.nan] if screened else [main_[o]]
         ref = fmu if (screened and fmu) else main_
         row += [main_["static_mm"], ref["stroke_mm"] if ref["stroke_mm"] is not None else math.nan,
                 "yes" if ref["feasible"] else "NO"]
         rows.append(row)
     title = "Pareto front" if len(cfg["objectives"]) > 1 else "best designs"
-    print(title + (" (screened, best re-run through the FMUs)" if screened else "") + ":")
+    more = f", {len(shown)} of {len(best)} shown (all in optimize.json)" if len(shown) < len(best) else ""
+    print(title + (" (screened; '-' = not re-run through the FMUs)" if screened else "") + more + ":")
     print(table(rows, head))
 
 
@@ -189,11 +199,17 @@ def write_plots(rep: dict, out: Path) -> list[Path]:
             re_ = [f for f in front if f.get("fmu")]
             ax.scatter([f["fmu"][a] for f in re_], [f["fmu"][b] for f in re_], marker="*", s=120,
                        c="tab:red", label="re-run through FMUs", zorder=5)
-        ax.set_xlabel(a)
-        ax.set_ylabel(b)
+        ax.set_xlabel(_label(a))
+        ax.set_ylabel(_label(b))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"{cfg['isolator']}: NSGA-II, {rep['n_evaluations']} designs")
     fig.tight_layout()
     paths.append(write_figure(out / "pareto.png", fig))
     return paths
+
+
+def _label(objective: str) -> str:
+    from .design_eval import METRICS
+    metric = next(m for m in sorted(METRICS, key=len, reverse=True) if objective.startswith(m))
+    return f"{objective} ({METRICS[metric][1]})"

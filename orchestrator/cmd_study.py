@@ -39,6 +39,8 @@ def main(args) -> int:
     def progress(msg):
         bar.set_postfix_str(msg)
         bar.update(1)
+        if bar.disable and not args.json:  # a log, not a terminal: one line per step
+            print(f"study: {msg}", file=sys.stderr, flush=True)
     try:
         with make_executor(args.jobs, args.scheduler) as ex:
             study = run_thesis_study(args.quick, ex, args.seed, progress)

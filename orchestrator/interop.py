@@ -39,7 +39,10 @@ def run_libcosim(ssp_path: Path, step: float, duration: float, signals: list[str
         raise SimulationError("libcosim simulation failed", call="simulate_until")
     out = {}
     for label, idx, ref in refs:
-        steps, times, values = observer.time_series_real_samples(idx, ref, from_step=0, sample_count=n_steps + 1)
-        out["time"] = np.asarray(times, float) * 1e-9
+        _steps, _times, values = observer.time_series_real_samples(idx, ref, from_step=0,
+                                                                   sample_count=n_steps + 1)
+        # time from the sample index (one sample per step from t = 0): the two index/time
+        # lists libcosimpy returns are not in seconds (their order differs between versions)
+        out["time"] = np.arange(len(values)) * step
         out[label] = np.asarray(values, float)
     return out

@@ -9,9 +9,10 @@ buffers, called through fmpy's raw ctypes functions (fmpy's list-based getReal/s
 spends most of its time converting lists, DESIGN.md section 6). Every instance's output
 buffer is a view into one vector Y of all connected outputs, so a destination's inputs are
 one ``Y.take(idx, out=in_buf)`` (plus an in-place sign change for factor −1 connections), or
-no copy at all when they are a contiguous block of Y (the Occupant's forces); observers read
-Y directly. Inputs and outputs are ordered by value reference, so the FMU glue can treat
-them as slices (fmu_glue.ComponentSlave.set_real / get_real).
+no copy at all when they are a contiguous block of Y (the Occupant's forces); observers
+(orchestrator.observers) read Y directly. Inputs and outputs are ordered by value
+reference, so the FMU glue can treat them as slices (fmu_glue.ComponentSlave.set_real /
+get_real).
 
 Gauss-Seidel order, from the connection graph: FMUs whose connected outputs depend on
 connected inputs (direct feedthrough: the isolator's forces) are evaluated after their
@@ -23,16 +24,14 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
-import re
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from stretcher_fmi.errors import DivergenceError, InputError, SimulationError
+from stretcher_fmi.errors import InputError, SimulationError
 
+from .observers import _POSITION, DivergenceGuard, Observer, Recorder, Signal  # noqa: F401
 from .system import System
 
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
@@ -76,6 +75,24 @@ def _gil_held(slave, names):
         return tuple(raw[name] for name in names)
 
 
+# fmpy's logger proxy forwards every FMU's messages to the logger registered last, so one
+# shared logger routes them by instance name (a per-instance closure would see only the
+# messages of the newest instance).
+_MESSAGES: dict[str, list[str]] = {}
+_LOGGER = []
+
+
+def _shared_logger(logger_type):
+    if not _LOGGER:
+        def route(component, instance, status, category, message):
+            name = instance.decode("utf-8", "replace") if instance else ""
+            box = _MESSAGES.setdefault(name, [])
+            box.append(message.decode("utf-8", "replace") if message else "")
+            del box[:-20]
+        _LOGGER.append(logger_type(route))
+    return _LOGGER[0]
+
+
 class FmuInstance:
     """One FMU instance with preallocated input/output buffers and raw FMI calls."""
 
@@ -87,16 +104,10 @@ class FmuInstance:
         self.path = Path(fmu_path)
         self.md = model_description(self.path)
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.messages: list[str] = []
-
-        def logger(component, instance, status, category, message):
-            text = message.decode("utf-8", "replace") if message else ""
-            self.messages.append(text)
-            del self.messages[:-20]
-
+        self.messages = _MESSAGES.setdefault(name, [])
+        del self.messages[:]
         self._callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(logger)
-        self._callbacks.logger = self._logger
+        self._callbacks.logger = _shared_logger(fmi2CallbackLoggerTYPE)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
@@ -272,150 +283,6 @@ class Jacobi:
 
 
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
-
-
-# ---- observers ----------------------------------------------------------------------------
-class Observer:
-    def start(self, master: "Master") -> None: ...
-    def sample(self, k: int, t: float, master: "Master") -> None: ...
-    def finish(self, master: "Master") -> None: ...
-
-
-_POSITION = re.compile(r"^((mount|top|base)\d+_[xyz]|defl\d+_[xyz]|wheel_\w+_z|body_z|deck_z)$")
-
-
-class DivergenceGuard(Observer):
-    """Stops a run whose signals go non-finite or run away, naming the signal.
-
-    Every `every` steps it checks all of the master's Y at once (three numpy calls on
-    preallocated buffers); only a failing check looks for the signal to name."""
-
-    def __init__(self, every: int = 10, position_limit: float = 2.0, value_limit: float = 1e7):
-        self.every, self.position_limit, self.value_limit = every, position_limit, value_limit
-
-    def start(self, master):
-        lim = np.full(master.Y.shape, self.value_limit)
-        self._names = [""] * len(master.Y)
-        for inst in master.instances:
-            off = master.y_offset[inst.name]
-            for k, n in enumerate(inst.out_names):
-                self._names[off + k] = (inst, n)
-                if _POSITION.search(n):
-                    lim[off + k] = self.position_limit
-        self._lim = lim
-        self._abs = np.empty_like(lim)
-        self._ok = np.empty(lim.shape, dtype=bool)
-
-    def sample(self, k, t, master):
-        if k % self.every:
-            return
-        Y = master.Y
-        np.abs(Y, out=self._abs)
-        np.less_equal(self._abs, self._lim, out=self._ok)  # False for NaN as well
-        if not self._ok.all():
-            bad = int(np.argmin(self._ok))
-            inst, name = self._names[bad]
-            value = Y[bad]
-            what = "non-finite" if not math.isfinite(value) else f"runaway ({value:.3g})"
-            raise DivergenceError(
-                f"{name} is {what}; the step {master.h:g} s may be too large "
-                f"for stability, try a smaller --step", component=inst.name, call="fmi2DoStep", time=t)
-
-
-@dataclass
-class Signal:
-    instance: str
-    variable: str
-
-    @property
-    def label(self) -> str:
-        return f"{self.instance}.{self.variable}"
-
-
-class Recorder(Observer):
-    """Records signals every `every` steps into preallocated numpy rows (no per-sample
-    Python objects): one ``Y.take`` per sample into a chunk of rows.
-
-    Long recordings stream to disk: with ``spill`` True, or "auto" (default) and a recording
-    larger than ``spill_bytes``, every full chunk goes into a column-major np.memmap in a
-    temporary file (unlinked at once; the mapping lives as long as the data), and ``data()``
-    returns a read-only (n, columns) view of it, whose columns are contiguous on disk, so a
-    comfort evaluation reading one column pages in only that column.
-    """
-
-    def __init__(self, signals: list[str], interval: float | None = None, chunk: int = 8192,
-                 spill: bool | str = "auto", spill_bytes: float = 64e6, spill_dir=None):
-        self.signals = [Signal(*s.split(".", 1)) for s in signals]
-        self.interval = interval
-        self.chunk = chunk
-        self.spill, self.spill_bytes, self.spill_dir = spill, spill_bytes, spill_dir
-
-    def start(self, master):
-        h = master.h
-        self.every = max(1, int(round((self.interval or h) / h)))
-        self._idx = np.array([master.y_offset[s.instance] + master.by_name[s.instance].out_index[s.variable]
-                              for s in self.signals], dtype=np.intp)
-        self._take = master.Y.take
-        n_steps = int(round((master.stop_time - master.start_time) / h))
-        self._capacity = n_steps // self.every + 1
-        ncol = len(self.signals) + 1
-        spill = self.spill is True or (self.spill == "auto" and
-                                       self._capacity * ncol * 8 > self.spill_bytes)
-        self._disk = self._open_disk(ncol) if spill else None
-        rows = self.chunk if spill else self._capacity
-        self._store = None if spill else np.empty((rows, ncol))
-        self._cur = np.empty((rows, ncol)) if spill else self._store
-        self._vals = self._cur[:, 1:]
-        self._n = 0      # rows in the current chunk
-        self._done = 0   # rows already on disk
-        self.sample(0, master.start_time, master, force=True)
-
-    def _open_disk(self, ncol):
-        fd, name = tempfile.mkstemp(prefix="sfmi_rec_", suffix=".f64", dir=self.spill_dir)
-        os.close(fd)
-        try:
-            mm = np.memmap(name, dtype=np.float64, mode="w+", shape=(ncol, self._capacity))
-        finally:
-            os.unlink(name)  # the mapping keeps the data; nothing is left behind on disk
-        return mm
-
-    def sample(self, k, t, master, force=False):
-        if k % self.every and not force:
-            return
-        n = self._n
-        if n == len(self._cur):  # only when spilling (in memory the store has every row)
-            self._flush()
-            n = 0
-        self._cur[n, 0] = t
-        self._take(self._idx, out=self._vals[n])
-        self._n = n + 1
-
-    def _flush(self):
-        a = self._done
-        self._disk[:, a:a + self._n] = self._cur[:self._n].T
-        self._done += self._n
-        self._n = 0
-
-    def finish(self, master):
-        if self._disk is not None and self._n:
-            self._flush()
-            self._disk.flush()
-
-    def data(self) -> np.ndarray:
-        ncol = len(self.signals) + 1
-        if not hasattr(self, "_cur"):
-            return np.empty((0, ncol))
-        if self._disk is None:
-            return self._store[:self._n]
-        if self._n:  # an interrupted run: the rows still in memory
-            self._flush()
-        view = self._disk[:, :self._done].T
-        view.flags.writeable = False
-        return view
-
-    @property
-    def columns(self) -> list[str]:
-        return ["time"] + [s.label for s in self.signals]
 
 
 # ---- master -------------------------------------------------------------------------------

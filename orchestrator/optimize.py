@@ -2,17 +2,8 @@
 constraints over ``design_eval.evaluate``, solved by pymoo's GA (one objective) or NSGA-II
 (several, a Pareto front), resumable from a checkpoint.
 
-Design variables (``parse_var``): ``INSTANCE.PARAM=LO:HI`` for any parameter of the chain
-(instance Isolator when omitted), e.g. ``Isolator.kz=2000:40000``. Several comma-separated
-parameters share one variable, a leading '-' mirrors it: ``mount1_dy,-mount2_dy=0.1:0.4``
-moves the two front mounts apart symmetrically. Mount layout values given for the Isolator
-apply to Vehicle and Occupant too (scenario._share_layout). Integer and boolean parameters
-(mount{i}_active, arrangement) are searched on [LO − ½, HI + ½) and rounded.
-
-Objectives (``parse_objectives``): METRIC[-ROAD] with METRIC one of ``METRICS``; ROAD a
-random road of the scenario (gravel, asphalt, A..H). Without a road a metric is the worst over
-the study roads (``roads``). Maximised metrics are negated for pymoo; every value reported is
-in its natural sense and unit.
+Design variables and objectives: ``design_eval.parse_var`` / ``parse_objectives``.
+Maximised metrics are negated for pymoo; every value reported is in its natural sense and unit.
 
 Constraints g ≤ 0 (normalised): static sag ≤ max_static_mm (default 30 mm, the thesis's
 objection to its 2737 N/m optimum); peak stroke on every road ≤ limiter clearance; with
@@ -30,7 +21,6 @@ reported side by side with their screened values.
 from __future__ import annotations
 
 import math
-import os
 import pickle
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -40,148 +30,11 @@ import numpy as np
 
 from stretcher_fmi.errors import InputError
 
-from .design_eval import BACKENDS, EvalSpec, evaluate_task
+from .design_eval import (BACKENDS, METRICS, EvalSpec, Objective, evaluate_task,  # noqa: F401
+                          parse_objectives, parse_var)
 
 PENALTY = 1e6
 CHECKPOINT_VERSION = 1
-# metric -> (sense: +1 maximise / −1 minimise, unit, where: road | bump | static, key)
-METRICS = {
-    "efficiency": (+1, "%", "road", "efficiency_pct"),
-    "deck-aw": (-1, "m/s²", "road", "aw_deck"),
-    "pelvis-aw": (-1, "m/s²", "road", "aw_pelvis"),
-    "vdv": (-1, "m/s^1.75", "road", "vdv_pelvis"),
-    "stroke": (-1, "mm", "road", "stroke_mm"),
-    "static": (-1, "mm", "static", "static_mm"),
-    "shock": (+1, "%", "bump", "shock_efficiency_pct"),
-}
-RANDOM_ROADS = ("gravel", "asphalt") + tuple("abcdefgh")
-
-
-@dataclass(frozen=True)
-class DesignVar:
-    text: str
-    keys: tuple          # (("Isolator.kz", +1), ...)
-    lo: float
-    hi: float
-    integer: bool = False
-
-    @property
-    def bounds(self) -> tuple[float, float]:
-        return (self.lo - 0.499, self.hi + 0.499) if self.integer else (self.lo, self.hi)
-
-    def decode(self, x: float) -> dict:
-        v = min(max(float(x), self.lo), self.hi)
-        if self.integer:
-            v = int(min(max(round(float(x)), self.lo), self.hi))
-        return {k: (v if s > 0 else -v) for k, s in self.keys}
-
-    @property
-    def name(self) -> str:
-        return self.text.split("=")[0]
-
-
-def parse_var(text: str, isolator: str) -> DesignVar:
-    from .components import physics_class
-    from .system import default_system
-    lhs, sep, rng = text.partition("=")
-    lo_s, sep2, hi_s = rng.partition(":")
-    if not sep or not sep2:
-        raise InputError(f"--var '{text}': expected [INSTANCE.]PARAM[,PARAM...]=LO:HI")
-    try:
-        lo, hi = float(lo_s), float(hi_s)
-    except ValueError:
-        raise InputError(f"--var '{text}': bounds must be numbers") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise InputError(f"--var '{text}': need finite bounds with LO < HI")
-    system = default_system(isolator)
-    keys, kinds, inst = [], set(), "Isolator"
-    for part in lhs.split(","):
-        part = part.strip()
-        sign = -1 if part.startswith("-") else 1
-        part = part.lstrip("-").strip()
-        if "." in part:
-            inst, _, pname = part.partition(".")
-        else:
-            pname = part
-        if inst not in system.elements:
-            raise InputError(f"--var '{text}': unknown instance '{inst}' (use "
-                             f"{', '.join(system.elements)})")
-        cls = physics_class(system.elements[inst].source)
-        try:
-            spec = cls.parameter_spec(pname)
-        except InputError:
-            raise InputError(f"--var '{text}': {inst} ({cls.NAME}) has no parameter "
-                             f"'{pname}' (see `stretcher-fmi params`)") from None
-        if spec.kind == "string":
-            raise InputError(f"--var '{text}': '{pname}' is not numeric")
-        for v in (lo, hi):
-            spec.check(f"--var {text}: {inst}", sign * v)
-        kinds.add(spec.kind)
-        keys.append((f"{inst}.{pname}", sign))
-    integer = bool(kinds & {"integer", "boolean"})
-    if integer and kinds - {"integer", "boolean"}:
-        raise InputError(f"--var '{text}': mixes integer and real parameters")
-    if integer and (lo != int(lo) or hi != int(hi)):
-        raise InputError(f"--var '{text}': integer parameters need integer bounds")
-    return DesignVar(text, tuple(keys), lo, hi, integer)
-
-
-@dataclass(frozen=True)
-class Objective:
-    metric: str
-    road: str | None = None  # None: worst over the study roads
-
-    @property
-    def name(self) -> str:
-        return self.metric + (f"-{self.road}" if self.road else "")
-
-    @property
-    def sense(self) -> int:
-        return METRICS[self.metric][0]
-
-    @property
-    def unit(self) -> str:
-        return METRICS[self.metric][1]
-
-    def value(self, res: dict, roads) -> float:
-        """The metric of an evaluation in its natural sense (nan when not available)."""
-        sense, _, where, key = METRICS[self.metric]
-        if not res.get("ok") or res.get("skipped"):
-            return math.nan
-        if where == "static":
-            return float(res[key])
-        if where == "bump":
-            return float(res["bump"][key]) if res.get("bump") else math.nan
-        vals = [res["roads"][r][key] for r in ([self.road] if self.road else roads)
-                if r in res["roads"]]
-        if not vals:
-            return math.nan
-        return float(min(vals) if sense > 0 else max(vals))
-
-
-def parse_objectives(text: str) -> list[Objective]:
-    out = []
-    for item in (s.strip().lower() for s in text.split(",") if s.strip()):
-        for metric in sorted(METRICS, key=len, reverse=True):
-            if item == metric or item.startswith(metric + "-"):
-                road = item[len(metric) + 1:] or None
-                break
-        else:
-            raise InputError(f"--objective '{item}': unknown metric (use "
-                             f"{', '.join(METRICS)}, optionally -ROAD)")
-        where = METRICS[metric][2]
-        if road is not None and (where != "road" or road not in RANDOM_ROADS):
-            raise InputError(f"--objective '{item}': '{metric}' takes "
-                             + ("a random road: gravel, asphalt, A..H" if where == "road"
-                                else "no road"))
-        out.append(Objective(metric, road))
-    if not out:
-        raise InputError("--objective: name at least one objective")
-    if len({o.name for o in out}) != len(out):
-        raise InputError("--objective: an objective is named twice")
-    return out
-
-
 @dataclass
 class OptimizeConfig:
     isolator: str
@@ -485,5 +338,6 @@ def _gen_best(config, state, g):
     return max(vals) if o.sense > 0 else min(vals)
 
 
-def cpu_jobs() -> int:
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+__all__ = ["OptimizeConfig", "optimize", "parse_var", "parse_objectives", "Objective", "METRICS",
+           "EvalSpec", "PENALTY", "ranked", "feasible", "objectives_and_constraints",
+           "save_checkpoint", "load_checkpoint", "decode"]

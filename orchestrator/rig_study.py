@@ -213,10 +213,7 @@ def random_curve(variant, amplitude, spec: RigSpec, psd_path: str) -> dict:
     n_rec = int(round(spec.record / h))
     n_lead = int(math.ceil(lead / h))
     o = _base_overrides(spec)
-    # t_start = one step: during FMI initialisation mode the Rig FMU evaluates its outputs
-    # before setup() has built the random table (it does so on leaving that mode); a signal
-    # that starts after t = 0 is zero there and never touches the table.
-    o.update({"Vehicle.signal": 2, "Vehicle.psd_file": psd_path, "Vehicle.t_start": h,
+    o.update({"Vehicle.signal": 2, "Vehicle.psd_file": psd_path, "Vehicle.t_start": 0.0,
               "Vehicle.duration": n_rec * h, "Vehicle.seed": 1})
     res = run(_scenario(variant, (n_lead + n_rec) * h, h, o))
     fl, dk, pv = (res.column(s)[-n_rec:] for s in _signals(spec.axis))

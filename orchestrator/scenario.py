@@ -145,15 +145,35 @@ def _check_values(system, params, origin, typed=False):
                 raise InputError(f"{exc.one_line()} (from {origin})") from None
 
 
+_CHECKED: set = set()  # parameter sets already set up successfully (a study repeats them)
+
+
+def _check_key(source, values):
+    key = [source]
+    for name, value in sorted(values.items()):
+        key.append((name, value))
+        if isinstance(value, str) and value and Path(value).is_file():  # e.g. a road CSV
+            st = Path(value).stat()
+            key.append((st.st_mtime_ns, st.st_size))
+    return tuple(key)
+
+
 def check_components(system: System, params: dict[str, dict]) -> None:
     """Set up each component's physics class with its parameters, as its FMU will at
-    initialisation: consistency checks, a road CSV, size limits fail here as InputError."""
+    initialisation: consistency checks, a road CSV, size limits fail here as InputError.
+    A parameter set that passed once is not set up again (the road table costs ~40 ms)."""
     from stretcher_fmi.errors import StretcherError
     _check_connections(system)
     for inst, el in system.elements.items():
         cls = physics_class(el.source)
         if cls is None:
             continue
+        key = _check_key(el.source, params.get(inst, {}))
+        try:
+            if key in _CHECKED:
+                continue
+        except TypeError:  # an unhashable value: check every time
+            key = None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # design warnings are reported by run()
             try:
@@ -167,6 +187,10 @@ def check_components(system: System, params: dict[str, dict]) -> None:
             except Exception as exc:
                 raise InputError(f"{inst} ({el.source}): parameters rejected: "
                                  f"{type(exc).__name__}: {exc}") from None
+        if key is not None:
+            if len(_CHECKED) > 4096:
+                _CHECKED.clear()
+            _CHECKED.add(key)
 
 
 def _check_connections(system: System) -> None:
@@ -206,6 +230,10 @@ def _static_loads(system, params, user):
     iso_cls = physics_class(system.elements["Isolator"].source)
     if occ_cls is None or iso_cls is None:
         return
+    names = lambda cls: {s.name for s in cls.parameter_specs()}  # noqa: E731
+    if not {"deck_mass", "patient_mass"} <= names(occ_cls) or "static_load1" not in names(iso_cls):
+        return  # not an occupant on an isolator (a system of the user's own): its ports tell
+
     occ = {s.name: s.default for s in occ_cls.parameter_specs()}
     occ.update(params["Occupant"])
     iso = {s.name: s.default for s in iso_cls.parameter_specs()}
@@ -219,6 +247,8 @@ def _static_loads(system, params, user):
     cg_dx = occ["patient_mass"] * occ.get("patient_dx", 0.0) / total
     cg_dy = occ["patient_mass"] * occ.get("patient_dy", 0.0) / total
     loads = static_mount_loads(dx, dy, total, cg_dx, cg_dy, occ.get("g", 9.81))
+    # a CG exactly on a support-triangle edge leaves one mount unloaded: 0, not -1e-14 N
+    loads = [0.0 if abs(v) < 1e-9 * total * occ.get("g", 9.81) else v for v in loads]
     for i in range(1, ports.N_MOUNTS + 1):
         key = f"static_load{i}"
         if key in user.get("Isolator", {}):

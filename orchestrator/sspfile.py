@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 
 from stretcher_fmi.errors import InputError
@@ -32,10 +34,14 @@ def load_ssp_with_fmus(path: Path) -> tuple[System, dict[str, Path]]:
     if not zipfile.is_zipfile(path):
         raise InputError("not an SSP archive (zip with SystemStructure.ssd)", source=str(path))
     tmp = Path(tempfile.mkdtemp(prefix="sfmi_ssp_"))
-    with zipfile.ZipFile(path) as zf:
-        if "SystemStructure.ssd" not in zf.namelist():
-            raise InputError("SSP archive has no SystemStructure.ssd", source=str(path))
-        zf.extractall(tmp)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if "SystemStructure.ssd" not in zf.namelist():
+                raise InputError("SSP archive has no SystemStructure.ssd", source=str(path))
+            zf.extractall(tmp)
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, ValueError) as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise InputError(f"damaged SSP archive ({exc})", source=str(path)) from None
     system = read_ssd(tmp / "SystemStructure.ssd")
     fmus = {p.stem: p for p in (tmp / "resources").glob("*.fmu")}
     for el in system.elements.values():

@@ -55,8 +55,8 @@ class Budget:
     bump_duration: float = 5.0
 
 
-FULL = Budget("full", 20.0, 32, 20, 12, 8, 4)
-QUICK = Budget("quick", 6.0, 8, 3, 4, 2, 0, 4.0)
+FULL = Budget("full", 20.0, 24, 16, 12, 8, 4)
+QUICK = Budget("quick", 5.0, 6, 2, 4, 1, 0, 3.0)
 
 WIRE_VARS = ("Isolator.kz=3000:60000", "Isolator.kx,ky=5000:60000",
              "Isolator.mount1_dx,mount2_dx=0.4:0.95", "Isolator.-mount3_dx,-mount4_dx=0.4:0.95",

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .output import write_figure, write_json
 from .study import (LIMIT_MM, ROADS, TARGET, THESIS, best_within, envelope, fmu_eta,
-                    least_static_for, worst)
+                    least_static_for)
 
 COLORS = {"WireRope": "tab:gray", "Damped": "tab:blue", "TwoStage": "tab:orange",
           "SemiActive": "tab:green", "QuasiZeroStiffness": "tab:purple",
@@ -24,7 +24,8 @@ WHY = ("Why our figures differ from the thesis's: our vehicle parameters are ASS
 def _f(v, fmt="{:.1f}"):
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
-    return fmt.format(v)
+    text = fmt.format(v)
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text
 
 
 def _design(d: dict) -> str:
@@ -304,4 +305,4 @@ def shock_chart(study: dict, path: Path) -> Path:
     return write_figure(path, fig)
 
 
-__all__ = ["write_report", "issue_checks", "markdown", "worst"]
+__all__ = ["write_report", "issue_checks", "markdown"]

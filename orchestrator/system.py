@@ -194,6 +194,9 @@ def read_ssv(path: Path) -> dict:
         raise InputError("parameter set file not found", source=str(path)) from None
     except ET.ParseError as exc:
         raise InputError(f"not a valid .ssv XML file ({exc})", source=str(path)) from None
+    except OSError as exc:  # a directory, no permission ...
+        raise InputError(f"cannot read the parameter set file: {exc.strerror or exc}",
+                         source=str(path)) from None
     values = {}
     for k, p in enumerate(root.iter(_q("ssv", "Parameter")), start=1):
         name = p.get("name")
@@ -223,6 +226,9 @@ def read_ssd(path: Path, ssv_root: Path | None = None) -> System:
         raise InputError("system file not found", source=str(path)) from None
     except ET.ParseError as exc:
         raise InputError(f"not a valid .ssd XML file ({exc})", source=str(path)) from None
+    except OSError as exc:
+        raise InputError(f"cannot read the system file: {exc.strerror or exc}",
+                         source=str(path)) from None
     sysel = root.find(_q("ssd", "System"))
     if sysel is None:
         raise InputError("no ssd:System element", source=str(path))

@@ -86,20 +86,20 @@ def test_sweep_with_a_diverging_candidate_finishes_the_others(jobs, individual):
 def test_every_kind_of_failure_is_recorded_and_contained(individual):
     """isolate (default): one process per candidate, so even a native crash or a hang costs
     only that candidate."""
-    cases = dict(good_cases())
+    cases = {"hang": Scenario(isolator="Damped", duration=1.0)}  # first: waits in parallel
+    cases.update(good_cases())
     cases.update({"overflow-1": Scenario(duration=1.0, **OVERFLOW),
                   "overflow-2": Scenario(duration=1.0, **OVERFLOW),
                   "nan": Scenario(isolator="Damped", duration=1.0),
                   "bug": Scenario(isolator="Damped", duration=1.0),
                   "crash": Scenario(isolator="Damped", duration=1.0),
-                  "hang": Scenario(isolator="Damped", duration=1.0),
                   "bad-input": Scenario(isolator="Damped", duration=1.0,
                                         overrides={"Occupant.patient_mass": "-1"})})
     observers = {"nan": [Inject("Isolator.force1_z", 0.5)],
                  "bug": [RaiseAt(0.25, ZeroDivisionError("injected"))],
                  "crash": [Crash()], "hang": [Hang()]}
     t0 = time.monotonic()
-    res = sweep(cases, jobs=2, observers=observers, timeout=25)
+    res = sweep(cases, jobs=2, observers=observers, timeout=12)
     assert time.monotonic() - t0 < 120
     for k in ("overflow-1", "overflow-2"):
         assert res[k].startswith("Isolator fmi2GetReal t=0.2 s Fatal"), res[k]
@@ -107,7 +107,7 @@ def test_every_kind_of_failure_is_recorded_and_contained(individual):
     assert res["nan"].startswith("Vehicle fmi2DoStep t=0.5 s Discard"), res["nan"]
     assert res["bug"] == "internal error: ZeroDivisionError: injected"
     assert res["crash"] == "worker process died (signal SIGSEGV) while running this candidate"
-    assert res["hang"] == "timed out after 25 s"
+    assert res["hang"] == "timed out after 12 s"
     assert "patient_mass" in res["bad-input"] and "outside its range" in res["bad-input"]
     for k in ("damped", "twostage-90kg"):
         same_result(res[k], individual[k])

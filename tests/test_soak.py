@@ -22,6 +22,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 20
 H = 1e-3
+ROUNDS = 10
 
 
 def child(*args, timeout=300):
@@ -69,11 +70,11 @@ def test_200_free_and_reinstantiations_of_the_whole_chain(record_property, fmu_p
 
 
 def test_calls_out_of_order_fail_cleanly_and_repeatedly(fmu_paths):
-    """Three rounds per FMU, in one process: each wrong call returns a failed status, the
+    """Five rounds per FMU, in one process: each wrong call returns a failed status, the
     process survives, and a fresh instance then gives the first run's results."""
     r = child("order")
     for name, rounds in r["rounds"].items():
-        assert len(rounds) == 3
+        assert len(rounds) == ROUNDS
         for got in rounds:
             assert got["doStep before init"] == "Discard", (name, got)
             assert got["setReal fixed parameter after init"] in ("Error", "Fatal"), (name, got)
@@ -203,6 +204,8 @@ def _cycles(n, first, cycle, extra=None):
 
 
 def out_of_order():
+    import gc
+
     from fmpy.fmi1 import FMICallException
 
     from orchestrator.components import physics_class
@@ -226,7 +229,7 @@ def out_of_order():
         first = _fmu_run(ref, {}, _inputs(len(ins)))
         ref.free()
         rounds[name] = []
-        for k in range(3):
+        for k in range(ROUNDS):
             inst = FmuInstance(f"{name}{k}", paths[name])
             s = inst.slave
             vr = inst.variables[param].valueReference
@@ -237,10 +240,18 @@ def out_of_order():
             got["value before"] = s.getReal([vr])
             got["setReal fixed parameter after init"] = status(lambda: s.setReal([vr], [1.5 * got["value before"][0]]))
             got["value after refused set"] = s.getReal([vr])
+            inst.free()  # straight after the failed call, as an importer giving up would
+            gc.collect()  # a released-twice object shows up when the collector walks it
+            inst = FmuInstance(f"{name}{k}b", paths[name])
+            s = inst.slave
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            s.exitInitializationMode()
             s.reset()
             got["doStep after reset, no init"] = status(lambda: s.doStep(0.0, H))
             got["getReal unknown value reference"] = status(lambda: s.getReal([10 ** 6]))
             inst.free()
+            gc.collect()
             rounds[name].append(got)
         fresh = FmuInstance(name, paths[name])
         fresh.configure(ins, outs)

@@ -50,6 +50,7 @@ class ComponentSlave(Fmi2Slave):
         self._set_last: tuple = (None, None)
         self._time = 0.0
         self._initialized = False
+        self._setup_pending = False
         self._stale = True
         for spec in cls.parameter_specs():
             self._register_parameter(spec)
@@ -144,12 +145,14 @@ class ComponentSlave(Fmi2Slave):
             raise SimulationError(f"parameter '{name}' is fixed after initialisation",
                                   component=self.instance_name, call="fmi2SetReal")
         self.model.p[name] = float(value)
+        self._setup_pending = True
 
     def _set_nonreal(self, name, value):
         if self._initialized:
             raise SimulationError(f"parameter '{name}' is fixed after initialisation",
                                   component=self.instance_name, call="fmi2Set")
         self.model.p[name] = value
+        self._setup_pending = True
 
     # ---- fast value access --------------------------------------------------------------
     def get_real(self, vrs):
@@ -226,6 +229,16 @@ class ComponentSlave(Fmi2Slave):
         return plan
 
     def _refresh_outputs(self):
+        if self._setup_pending and not self._initialized:
+            # parameters changed in initialisation mode: outputs read before
+            # fmi2ExitInitializationMode (the master's start-value propagation) must reflect
+            # them. An incomplete parameter set may not set up yet; exit reports it.
+            try:
+                self.model.setup()
+                self.model.reset()
+                self._setup_pending = False
+            except Exception:
+                pass
         self._y = self.model.outputs(self._time, self._u)
         self._stale = False
 
@@ -239,6 +252,7 @@ class ComponentSlave(Fmi2Slave):
             self.model.setup()
             self.model.reset()
             self.model.initialize(self._time, list(self._u))
+            self._setup_pending = False
             self._refresh_outputs()
             self._initialized = True
         except Exception as exc:

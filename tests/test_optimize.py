@@ -1,0 +1,216 @@
+"""Design optimisation (issue 6, item 1): variables, objectives, constraints, the linear
+screen, failure handling, checkpoint/resume and the CLI."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from orchestrator.design_eval import EvalSpec, evaluate, parse_objectives, parse_var, static_state
+from orchestrator.optimize import (PENALTY, OptimizeConfig, objectives_and_constraints, optimize)
+from orchestrator.scaleout import SerialExecutor
+from stretcher_fmi.errors import InputError
+
+from conftest import run_cli
+
+G = 9.81
+LOAD = (40.0 + 75.0) * G / 4.0  # N per mount, default deck + patient on 4 mounts
+
+
+def test_design_variables_parse_link_mirror_and_round():
+    v = parse_var("kz=2000:40000", "Damped")
+    assert v.keys == (("Isolator.kz", 1),) and v.bounds == (2000.0, 40000.0)
+    assert v.decode(50000.0) == {"Isolator.kz": 40000.0}  # clipped to the bounds
+    v = parse_var("Isolator.mount1_dy,-mount2_dy=0.1:0.4", "Damped")
+    assert v.decode(0.3) == {"Isolator.mount1_dy": 0.3, "Isolator.mount2_dy": -0.3}
+    v = parse_var("Isolator.-mount3_dx,-mount4_dx=0.4:0.9", "WireRope")
+    assert v.decode(0.5) == {"Isolator.mount3_dx": -0.5, "Isolator.mount4_dx": -0.5}
+    v = parse_var("mount4_active=0:1", "WireRope")
+    assert v.integer and v.bounds == (-0.499, 1.499)
+    assert v.decode(0.49) == {"Isolator.mount4_active": 0}
+    assert v.decode(1.4) == {"Isolator.mount4_active": 1}
+    v = parse_var("arrangement=1:4", "TwoStage")
+    assert v.decode(2.6) == {"Isolator.arrangement": 3}
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("kz=5:1", "LO < HI"), ("kz=1-2", "LO:HI"), ("nope=1:2", "no parameter 'nope'"),
+    ("Nowhere.kz=1:2", "unknown instance"), ("kz=-5:10", "outside its range"),
+    ("mount4_active=0:0.5", "must be an integer"), ("kz,mount4_active=0:1", "mixes integer"),
+])
+def test_design_variable_errors_are_one_line(text, needle):
+    with pytest.raises(InputError) as exc:
+        parse_var(text, "Damped")
+    assert needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_objectives_parse_and_worst_over_roads():
+    objs = parse_objectives("efficiency-gravel,pelvis-aw,static,shock")
+    assert [(o.metric, o.road) for o in objs] == [("efficiency", "gravel"), ("pelvis-aw", None),
+                                                  ("static", None), ("shock", None)]
+    res = {"ok": True, "skipped": False, "static_mm": 12.0, "bump": {"shock_efficiency_pct": 40.0},
+           "roads": {"gravel": {"efficiency_pct": 20.0, "aw_pelvis": 0.5},
+                     "asphalt": {"efficiency_pct": 25.0, "aw_pelvis": 0.3}}}
+    roads = ("gravel", "asphalt")
+    assert [o.value(res, roads) for o in objs] == [20.0, 0.5, 12.0, 40.0]
+    assert parse_objectives("efficiency")[0].value(res, roads) == 20.0  # the worse road
+    for bad in ("comfort", "static-gravel", "efficiency-moon", "static,static", ""):
+        with pytest.raises(InputError):
+            parse_objectives(bad)
+
+
+def test_static_deflection_is_load_over_stiffness():
+    """Linear Damped spring: sag = (deck + patient)·g / 4 / kz (closed form), no run."""
+    spec = EvalSpec(isolator="Damped", roads=("gravel",))
+    for kz in (2737.0, 10000.0):
+        static, clearance = static_state(spec, {"Isolator.kz": kz})
+        assert static == pytest.approx(LOAD / kz * 1e3, rel=2e-3)  # patient CG offset: ≤ 0.2 %
+        assert clearance == pytest.approx(20.0)
+
+
+def test_constraints_skip_and_failure_penalty():
+    cfg = OptimizeConfig(isolator="Damped", variables=[parse_var("kz=1000:40000", "Damped")],
+                         objectives=parse_objectives("efficiency-gravel"), duration=3.0,
+                         screen="linear", max_static_mm=30.0)
+    spec = cfg.spec()
+    soft = evaluate({"Isolator.kz": 2000.0}, spec)  # 141 mm: infeasible, never driven
+    assert soft["ok"] and soft["skipped"] and soft["roads"] == {}
+    F, G_ = objectives_and_constraints(cfg, soft)
+    assert F[0] == PENALTY and G_[0] == pytest.approx(soft["static_mm"] / 30.0 - 1.0) and G_[0] > 0
+    # two mounts cannot carry the deck: the design fails, is recorded, and is penalised
+    bad = evaluate({"Isolator.kz": 20000.0, "Isolator.mount3_active": 0,
+                    "Isolator.mount4_active": 0}, spec)
+    assert not bad["ok"] and "3 active mounts" in bad["error"]
+    F, G_ = objectives_and_constraints(cfg, bad)
+    assert (F == PENALTY).all() and (G_ == PENALTY).all()
+    stiff = evaluate({"Isolator.kz": 20000.0}, spec)
+    F, G_ = objectives_and_constraints(cfg, stiff)
+    assert stiff["ok"] and not stiff["skipped"] and (G_ <= 0).all()
+    assert F[0] == pytest.approx(-stiff["roads"]["gravel"]["efficiency_pct"])
+
+
+def test_linear_screen_matches_monolithic_for_a_linear_chain():
+    """Damped is linear: the frequency-domain solution of the linearised chain and the
+    monolithic time-domain reference solve the same ODE (independent methods)."""
+    design = {"Isolator.kz": 3000.0, "Isolator.cz": 300.0}
+    lin = evaluate(design, EvalSpec(isolator="Damped", roads=("gravel",), duration=6.0,
+                                    backend="linear"))
+    mono = evaluate(design, EvalSpec(isolator="Damped", roads=("gravel",), duration=6.0,
+                                     backend="monolithic"))
+    a, b = lin["roads"]["gravel"], mono["roads"]["gravel"]
+    assert a["aw_floor"] == pytest.approx(b["aw_floor"], rel=2e-3)
+    assert a["aw_deck"] == pytest.approx(b["aw_deck"], rel=3e-3)
+    assert a["efficiency_pct"] == pytest.approx(b["efficiency_pct"], abs=0.3)
+    assert a["stroke_mm"] == pytest.approx(b["stroke_mm"], rel=0.02)
+
+
+def test_linear_screen_refuses_skyhook():
+    r = evaluate({}, EvalSpec(isolator="SemiActive", roads=("gravel",), duration=2.0,
+                              backend="linear"))
+    assert not r["ok"] and "monolithic" in r["error"]
+
+
+def _config(**kw):
+    base = dict(isolator="Damped", variables=[parse_var("kz=2000:30000", "Damped"),
+                                              parse_var("cz=100:3000", "Damped")],
+                objectives=parse_objectives("efficiency-gravel"), duration=2.0, pop=4, gens=3,
+                seed=4, screen="linear", max_static_mm=60.0, rerun=1)
+    base.update(kw)
+    return OptimizeConfig(**base)
+
+
+def test_resume_gives_the_uninterrupted_result(tmp_path):
+    ex = SerialExecutor(fmu_paths={})
+    full = optimize(_config(), ex, checkpoint=tmp_path / "a.ckpt", rerun=False)
+    part = optimize(_config(), ex, checkpoint=tmp_path / "b.ckpt", stop_after=1, rerun=False)
+    assert not part["complete"] and part["generations_done"] == 1
+    resumed = optimize(_config(), ex, checkpoint=tmp_path / "b.ckpt", resume=True, rerun=False)
+    assert resumed["complete"] and resumed["generations_done"] == 3
+    key = lambda rep: [(e["design"], e["efficiency-gravel"]) for e in rep["evaluations"]]  # noqa
+    assert key(resumed) == key(full)
+    assert resumed["best"][0]["design"] == full["best"][0]["design"]
+    with pytest.raises(InputError, match="another study"):
+        optimize(_config(seed=5), ex, checkpoint=tmp_path / "b.ckpt", resume=True)
+
+
+def test_failed_candidates_are_recorded_and_the_run_goes_on():
+    cfg = _config(variables=[parse_var("kz=8000:30000", "Damped"),
+                             parse_var("mount3_active,mount4_active=0:1", "Damped")],
+                  gens=2, pop=8)
+    rep = optimize(cfg, SerialExecutor(fmu_paths={}), rerun=False)
+    assert rep["n_failed"] > 0 and all("active mounts" in f["error"] for f in rep["failures"])
+    assert rep["best"] and all(b["design"]["Isolator.mount3_active"] == 1 for b in rep["best"])
+
+
+def test_optimize_cli_nsga2_pareto_rerun_and_resume(tmp_path, fmu_paths):
+    out = tmp_path / "opt"
+
+    def args(gens):
+        return ["optimize", "--isolator", "Damped", "--var", "kz=2500:20000", "--var",
+                "cz=100:2000", "--objective", "efficiency-gravel,efficiency-asphalt",
+                "--max-static-mm", "150", "--pop", "4", "--gens", str(gens), "--duration", "2",
+                "--screen", "linear", "--rerun", "1", "--out", str(out)]
+    p = run_cli(*args(1), "--json")
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    assert rep["config"]["algorithm"] == "NSGA-II" and (out / "pareto.png").stat().st_size > 0
+    assert (out / "optimize.json").exists() and (out / "optimize.ckpt").exists()
+    rerun = [b for b in rep["best"] if b["fmu"]]
+    assert len(rerun) == 1 and rerun[0]["fmu"]["ok"]
+    # the screen and the FMU chain agree for this linear chain (coupling error ~0.5 point)
+    for road in ("gravel", "asphalt"):
+        k = f"efficiency-{road}"
+        assert rerun[0]["fmu"][k] == pytest.approx(rerun[0]["screen"][k], abs=1.0)
+    p = run_cli(*args(2), "--resume")
+    assert p.returncode == 0, p.stderr
+    assert "2 generations" in p.stdout and "Pareto front" in p.stdout
+    resumed = json.loads((out / "optimize.json").read_text())
+    assert resumed["evaluations"][:len(rep["evaluations"])] == rep["evaluations"]
+
+
+def test_optimize_cli_ga_through_fmus_with_pool(tmp_path, fmu_paths):
+    p = run_cli("optimize", "--isolator", "Damped", "--var", "cz=200:2500", "--set",
+                "Isolator.kz=12000", "--objective", "efficiency-gravel", "--pop", "3",
+                "--gens", "1", "--duration", "2", "--jobs", "2", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    rep = json.loads((tmp_path / "optimize.json").read_text())
+    assert rep["config"]["algorithm"] == "GA" and rep["n_evaluations"] == 3
+    assert "process pool, 2 workers" in rep["executor"]
+    assert all(e["ok"] for e in rep["evaluations"]) and "fmu" in rep["best"][0]
+    assert math.isfinite(rep["best"][0]["fmu"]["efficiency-gravel"])
+    assert (tmp_path / "convergence.png").exists()
+
+
+@pytest.mark.parametrize("extra, needle", [
+    ([], "design variable"), (["--var", "kz=1:2:3"], "bounds"),
+    (["--var", "qzs_factor=0.1:0.2"], "no parameter 'qzs_factor'"),
+    (["--var", "c_sky=0:100", "--screen", "linear", "--isolator", "SemiActive"], "cannot represent"),
+    (["--var", "kz=1000:5000", "--objective", "fun"], "unknown metric"),
+    (["--var", "kz=1000:5000", "--set", "Isolator.kz=-1"], "outside its range"),
+    (["--var", "kz=1000:5000", "--pop", "1"], "--pop"),
+])
+def test_optimize_input_errors(tmp_path, capsys, extra, needle):
+    from orchestrator.cli import main
+    assert main(["optimize", "--out", str(tmp_path / "x"), *extra]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1, err
+    assert not (tmp_path / "x").exists()  # nothing written before the inputs are checked
+
+
+def test_optimize_cli_resume_without_checkpoint(tmp_path):
+    p = run_cli("optimize", "--var", "kz=1000:5000", "--resume", "--out", str(tmp_path / "y"))
+    assert p.returncode == 2 and "no checkpoint" in p.stderr and p.stderr.count("\n") == 1
+
+
+def test_pareto_front_is_non_dominated():
+    from orchestrator.optimize import State, _algorithm, ranked
+    cfg = _config(objectives=parse_objectives("efficiency-gravel,static"), max_static_mm=100.0)
+    ev = []
+    for eta, static in ((10, 20), (20, 30), (15, 40), (5, 10), (25, 90)):
+        ev.append({"design": {"Isolator.kz": float(static)}, "ok": True, "skipped": False,
+                   "static_mm": float(static), "clearance_mm": 20.0, "bump": None,
+                   "roads": {"gravel": {"efficiency_pct": float(eta), "stroke_mm": 1.0}}})
+    st = State(cfg, _algorithm(cfg), evaluations=ev)
+    front = [ev[k]["static_mm"] for k in ranked(st)]
+    assert sorted(front) == [10.0, 20.0, 30.0, 90.0]  # (15 %, 40 mm) is dominated by (20, 30)
+    assert np.all(np.diff([ev[k]["roads"]["gravel"]["efficiency_pct"] for k in ranked(st)]) < 0)
