@@ -20,7 +20,8 @@ def register(sub) -> None:
                    help=f"variants to compare (default all: {', '.join(ISOLATOR_VARIANTS)})")
     add_scenario_arguments(p, isolator=False)
     p.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="run variants in N parallel processes (default 1)")
+                   help="run up to N variants at once (default 1); each runs in its own "
+                        "process, so a crashing variant costs only itself")
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
     p.set_defaults(func=main)
@@ -90,8 +91,14 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
     running = {}  # sentinel -> (label, process, connection, start time)
 
     def child(conn, label, sc, obs):
+        # not the parent's deferring handler: a Ctrl-C before run() defers it stops here
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
-            conn.send(_run_one(label, sc, obs))
+            try:
+                outcome = _run_one(label, sc, obs)
+            except KeyboardInterrupt:
+                outcome = (label, None, "interrupted before its first step")
+            conn.send(outcome)
         finally:
             conn.close()
             os._exit(0)  # no interpreter finalisation (pythonfmu, see orchestrator.cli)

@@ -194,7 +194,8 @@ def write_plots(rep: dict, out: Path) -> list[Path]:
         ax.scatter([e[a] for e in ev], [e[b] for e in ev], s=10, c="0.7", label="feasible designs")
         fx = [f[key][a] for f in front]
         fy = [f[key][b] for f in front]
-        ax.plot(fx, fy, "o-", c="tab:blue", ms=5, label="front" + (f" ({cfg['screen']})" if cfg["screen"] else ""))
+        tag = f" ({cfg['screen']})" if cfg["screen"] else ""
+        ax.plot(fx, fy, "o-", c="tab:blue", ms=5, label="front" + tag)
         if cfg["screen"]:
             re_ = [f for f in front if f.get("fmu")]
             ax.scatter([f["fmu"][a] for f in re_], [f["fmu"][b] for f in re_], marker="*", s=120,

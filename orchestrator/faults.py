@@ -11,7 +11,8 @@ one is pending interrupts at once (the user insists).
 Fault injection (observers, picklable, for tests and for studies that want to probe their
 own failure handling): `Inject` overwrites an output buffer value at a given time (the
 next step feeds it to the connected inputs, e.g. a NaN makes the downstream FMU fail its
-step); `RaiseAt` raises a given exception at a given time.
+step); `SetFixed` makes an FMU call fail with fmi2Fatal (a fixed parameter set while
+running); `RaiseAt` raises a given exception at a given time.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import signal
 import threading
 from contextlib import contextmanager
 
-from .master import Observer
+from .observers import Observer
 
 
 class InterruptCheck(Observer):
@@ -83,6 +84,28 @@ class Inject(Observer):
         if not self.fired and t >= self.at_time - 1e-12:
             self._buf[self._idx] = self.value
             self.fired = True
+
+
+class SetFixed(Observer):
+    """At the first communication point t >= at_time, set the fixed parameter `label`
+    ("Instance.param") through fmi2SetReal, as a misbehaving importer would: the FMU
+    refuses it with fmi2Fatal (pythonfmu's exception path) and the run stops with a
+    SimulationError naming the component, the call and the time."""
+
+    def __init__(self, label: str, at_time: float, value: float):
+        self.label, self.at_time, self.value = label, float(at_time), float(value)
+        self.fired = False
+
+    def start(self, master):
+        name, _, var = self.label.partition(".")
+        self._inst = master.by_name[name]
+        self._vr = self._inst.variables[var].valueReference
+
+    def sample(self, k, t, master):
+        if not self.fired and t >= self.at_time - 1e-12:
+            self.fired = True
+            inst, vr = self._inst, self._vr
+            inst._call("fmi2SetReal", lambda: inst.slave.setReal([vr], [self.value]), t)
 
 
 class RaiseAt(Observer):

@@ -48,10 +48,35 @@ def model_description(fmu_path: Path):
 
 
 def _extract(fmu_path: Path) -> str:
+    """Unpack an FMU once: next to it (`<name>.fmu.d/`, reused by later processes while the
+    FMU is unchanged) where that folder is writable, else into a temporary folder."""
+    import os
+    import shutil
     from fmpy import extract
     key = str(fmu_path)
-    if key not in _EXTRACTED:
+    if key in _EXTRACTED:
+        return _EXTRACTED[key]
+    fmu_path = Path(fmu_path)
+    target = fmu_path.with_name(fmu_path.name + ".d")
+    stamp = target / ".source-mtime"
+    mtime = str(fmu_path.stat().st_mtime_ns)
+    if stamp.exists() and stamp.read_text() == mtime:
+        _EXTRACTED[key] = str(target)
+        return _EXTRACTED[key]
+    try:
+        tmp = tempfile.mkdtemp(prefix=".sfmi_", dir=fmu_path.parent)
+    except OSError:
         _EXTRACTED[key] = extract(key, tempfile.mkdtemp(prefix="sfmi_"))
+        return _EXTRACTED[key]
+    extract(key, tmp)
+    Path(tmp, ".source-mtime").write_text(mtime)
+    if target.exists():
+        shutil.rmtree(target, ignore_errors=True)
+    try:
+        os.replace(tmp, target)
+    except OSError:  # another process put it there first
+        shutil.rmtree(tmp, ignore_errors=True)
+    _EXTRACTED[key] = str(target)
     return _EXTRACTED[key]
 
 

@@ -115,7 +115,8 @@ _WORKER_FMUS: dict[str, dict] = {}
 
 def _worker_fmus(blobs: dict) -> dict:
     """On a Dask worker: write the shipped FMUs once per process, keyed by content hash."""
-    digest = hashlib.sha256(b"".join(hashlib.sha256(b).digest() for _, b in sorted(blobs.items()))).hexdigest()[:16]
+    parts = b"".join(hashlib.sha256(b).digest() for _, b in sorted(blobs.items()))
+    digest = hashlib.sha256(parts).hexdigest()[:16]
     if digest not in _WORKER_FMUS:
         folder = Path(tempfile.gettempdir()) / f"stretcher-fmi-shipped-{os.getpid()}" / digest
         folder.mkdir(parents=True, exist_ok=True)

@@ -237,7 +237,8 @@ def deflection_chart(study: dict, path: Path) -> Path:
         seen = set()
         for name, rep in study["runs"].items():
             v = rep["config"]["isolator"]
-            ev = [e for e in rep["evaluations"] if e["feasible"] and e.get(f"efficiency-{road}") is not None]
+            ev = [e for e in rep["evaluations"]
+                  if e["feasible"] and e.get(f"efficiency-{road}") is not None]
             ax.scatter([e["static_mm"] for e in ev], [e[f"efficiency-{road}"] for e in ev], s=6,
                        alpha=0.35, c=COLORS.get(v, "k"), label=None if v in seen else f"{v} (screened)")
             seen.add(v)

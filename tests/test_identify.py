@@ -63,7 +63,8 @@ def measured(tmp_path_factory):
     folder = tmp_path_factory.mktemp("ident")
     t, ch = _axle_csv(folder / "axle.csv")
     clean = _stepped_response(folder / "axle.csv", TRUTH)
-    noise = 0.05 * clean.std(axis=1, keepdims=True) * np.random.default_rng(7).standard_normal(clean.shape)
+    rng = np.random.default_rng(7)
+    noise = 0.05 * clean.std(axis=1, keepdims=True) * rng.standard_normal(clean.shape)
     path = folder / "measured.csv"
     np.savetxt(path, np.c_[t, ch.T, (clean + noise).T], delimiter=",",
                header="time,fl,fr,rl,rr," + ",".join(CHANNELS), comments="")
@@ -104,11 +105,13 @@ def test_identification_recovers_known_parameters(measured):
 
 
 def test_identify_cli_with_fmu_chain_and_errors(measured, tmp_path, fmu_paths):
-    p = run_cli("identify", str(measured[0]), "--seeds", "2", "--pop", "6", "--gens", "2", "--no-polish",
+    p = run_cli("identify", str(measured[0]), "--seeds", "2", "--pop", "6", "--gens", "2",
+                "--no-polish",
                 "--response", "floor_az,mount4_az", "--out", str(tmp_path / "id"), "--json")
     assert p.returncode == 0, p.stderr
     rep = json.loads(p.stdout)
-    assert rep["channels"] == ["floor_az", "mount4_az"] and rep["thesis_model_error_pct"] == [8.267, 7.611]
+    assert rep["channels"] == ["floor_az", "mount4_az"]
+    assert rep["thesis_model_error_pct"] == [8.267, 7.611]
     assert set(rep["parameters"]) == set(TRUTH)
     fmu = rep["fmu_chain"]["errors"]
     assert set(fmu) == {"floor_az", "mount4_az"}

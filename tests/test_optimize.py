@@ -89,6 +89,24 @@ def test_constraints_skip_and_failure_penalty():
     assert F[0] == pytest.approx(-stiff["roads"]["gravel"]["efficiency_pct"])
 
 
+def test_check_bump_adds_a_limiter_constraint():
+    """--check-bump: the bump drive's stroke must stay inside the limiter clearance; shock
+    efficiency is (1 − peak deck / peak floor)·100 % of that drive."""
+    cfg = OptimizeConfig(isolator="Damped", variables=[parse_var("kz=1000:40000", "Damped")],
+                         objectives=parse_objectives("efficiency-gravel,shock"), duration=2.0,
+                         screen="linear", max_static_mm=300.0, check_bump=True,
+                         overrides=(("Isolator.limiter_clearance", 0.005),))
+    spec = cfg.spec()
+    assert spec.bump and cfg.n_constraints() == 3
+    res = evaluate({"Isolator.kz": 1500.0, "Isolator.cz": 60.0}, spec)
+    b = res["bump"]
+    assert b["shock_efficiency_pct"] == pytest.approx((1 - b["peak_deck"] / b["peak_floor"]) * 100)
+    F, G_ = objectives_and_constraints(cfg, res)
+    assert res["clearance_mm"] == pytest.approx(5.0)
+    assert G_[2] == pytest.approx(b["stroke_mm"] / 5.0 - 1.0) and G_[2] > 0  # hits the stop
+    assert F[1] == pytest.approx(-b["shock_efficiency_pct"])
+
+
 def test_linear_screen_matches_monolithic_for_a_linear_chain():
     """Damped is linear: the frequency-domain solution of the linearised chain and the
     monolithic time-domain reference solve the same ODE (independent methods)."""

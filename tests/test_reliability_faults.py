@@ -2,9 +2,8 @@
 others equal individual runs; several failures in one process do not crash it; Ctrl-C keeps
 the results so far (marked partial, exit code 130); result files are written atomically.
 
-Faults injected: divergence (a 1e8 N/m isolator, in GS and in a sweep), a Fatal fmi2GetReal
-(an overflow in the isolator's output map at a 0.02 s step), a NaN fed into an FMU
-(fmi2Discard), an exception in the master loop, a native crash of a worker, a hang,
+Faults injected: divergence (a 1e8 N/m isolator), a Fatal fmi2SetReal (a fixed parameter
+set while running: pythonfmu's exception path), a NaN fed into an FMU (fmi2Discard), an exception in the master loop, a native crash of a worker, a hang,
 KeyboardInterrupt at a communication point, SIGINT to `run` and to `compare`.
 """
 import ctypes
@@ -21,18 +20,14 @@ import numpy as np
 import pytest
 
 from orchestrator.cmd_compare import NOT_RUN, sweep
-from orchestrator.faults import Inject, RaiseAt
-from orchestrator.master import Observer
+from orchestrator.faults import Inject, RaiseAt, SetFixed
+from orchestrator.observers import Observer
 from orchestrator.scenario import Scenario, run
 
 ROOT = Path(__file__).resolve().parents[1]
 VOLATILE = {"wall_time_s", "realtime_factor"}
 
 STIFF = {"Isolator.kz": "1e8"}  # within its range, but ω·h ≈ 3 at h = 1 ms: diverges
-# a 1 kg deck on 1e8 N/m stepped at 20 ms blows up before the guard's next check; the
-# WireRope softening law then overflows inside fmi2GetReal (pythonfmu: fmi2Fatal)
-OVERFLOW = dict(isolator="WireRope", step=0.02,
-                overrides={"Isolator.kz": "1e8", "Occupant.deck_mass": "1", "Occupant.patient_mass": "0"})
 
 
 def same_result(a, b):
@@ -88,21 +83,24 @@ def test_every_kind_of_failure_is_recorded_and_contained(individual):
     only that candidate."""
     cases = {"hang": Scenario(isolator="Damped", duration=1.0)}  # first: waits in parallel
     cases.update(good_cases())
-    cases.update({"overflow-1": Scenario(duration=1.0, **OVERFLOW),
-                  "overflow-2": Scenario(duration=1.0, **OVERFLOW),
+    cases.update({"fatal-1": Scenario(isolator="Damped", duration=1.0),
+                  "fatal-2": Scenario(isolator="Damped", duration=1.0),
                   "nan": Scenario(isolator="Damped", duration=1.0),
                   "bug": Scenario(isolator="Damped", duration=1.0),
                   "crash": Scenario(isolator="Damped", duration=1.0),
                   "bad-input": Scenario(isolator="Damped", duration=1.0,
                                         overrides={"Occupant.patient_mass": "-1"})})
-    observers = {"nan": [Inject("Isolator.force1_z", 0.5)],
+    observers = {"fatal-1": [SetFixed("Isolator.kz", 0.2, 5000.0)],
+                 "fatal-2": [SetFixed("Occupant.patient_mass", 0.3, 90.0)],
+                 "nan": [Inject("Isolator.force1_z", 0.5)],
                  "bug": [RaiseAt(0.25, ZeroDivisionError("injected"))],
                  "crash": [Crash()], "hang": [Hang()]}
     t0 = time.monotonic()
     res = sweep(cases, jobs=2, observers=observers, timeout=12)
     assert time.monotonic() - t0 < 120
-    for k in ("overflow-1", "overflow-2"):
-        assert res[k].startswith("Isolator fmi2GetReal t=0.2 s Fatal"), res[k]
+    assert res["fatal-1"].startswith("Isolator fmi2SetReal t=0.2 s Fatal: "), res["fatal-1"]
+    assert "parameter 'kz' is fixed after initialisation" in res["fatal-1"]
+    assert res["fatal-2"].startswith("Occupant fmi2SetReal t=0.3 s Fatal"), res["fatal-2"]
     # the NaN force reaches the Vehicle and the Occupant in the next step
     assert res["nan"].startswith("Vehicle fmi2DoStep t=0.5 s Discard"), res["nan"]
     assert res["bug"] == "internal error: ZeroDivisionError: injected"
@@ -116,13 +114,12 @@ def test_every_kind_of_failure_is_recorded_and_contained(individual):
 CHILD = textwrap.dedent("""
     import json, os, sys
     from orchestrator.cmd_compare import sweep
-    from orchestrator.faults import Inject
+    from orchestrator.faults import Inject, SetFixed
     from orchestrator.scenario import Scenario
     kind = sys.argv[1]
     bad = {"diverge": lambda: (Scenario(isolator="WireRope", duration=0.5, overrides={"Isolator.kz": "1e8"}), []),
            "nan": lambda: (Scenario(isolator="Damped", duration=0.5), [Inject("Isolator.force1_z", 0.2)]),
-           "overflow": lambda: (Scenario(isolator="WireRope", duration=0.5, step=0.02, overrides={
-               "Isolator.kz": "1e8", "Occupant.deck_mass": "1", "Occupant.patient_mass": "0"}), [])}
+           "fatal": lambda: (Scenario(isolator="Damped", duration=0.5), [SetFixed("Isolator.kz", 0.1, 1.0)])}
     cases, obs = {}, {}
     for i in range(4):
         for name in kind.split(","):
@@ -152,11 +149,10 @@ def test_several_failures_in_one_process_do_not_crash_it(fmu_paths):
 
 
 def test_repeated_fatal_calls_in_one_process_do_not_crash_it(fmu_paths):
-    """Four Fatal fmi2GetReal in one process. pythonfmu 0.7 releases the slave once on an
-    exception and again in fmi2FreeInstance; fmu_glue pins the slave only on the
-    fmi2ExitInitializationMode path, so this needs the same pin on get_real/set_real."""
-    res = in_process_sweep("overflow")
-    assert all(res[f"overflow{i}"].startswith("Isolator fmi2GetReal") for i in range(4)), res
+    """Four Fatal fmi2SetReal in one process: pythonfmu 0.7 releases the slave once on an
+    exception and again in fmi2FreeInstance; fmu_glue must keep it alive (its _fail)."""
+    res = in_process_sweep("fatal")
+    assert all(res[f"fatal{i}"].startswith("Isolator fmi2SetReal t=0.1 s Fatal") for i in range(4)), res
     assert res["ok"] == pytest.approx(0.5)
 
 

@@ -263,6 +263,8 @@ class ComponentSlave(Fmi2Slave):
         raised: the instance stays usable and the master reports the logged message."""
         if not self._initialized:
             return self._discard("fmi2DoStep", "called before initialisation")
+        if not step_size > 0.0:
+            return self._discard("fmi2DoStep", f"communication step must be positive, got {step_size!r}")
         try:
             y = self.model.step_outputs(current_time, step_size, self._u)
             # a sum of floats is non-finite iff a term is (or it overflows, also a failure)

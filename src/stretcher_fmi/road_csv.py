@@ -117,7 +117,7 @@ def _read_table(path: Path, source: str):
             lines = [(k, line) for k, line in enumerate(fh, 1)
                      if line.strip() and not line.lstrip().startswith("#")]
     except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read file: {exc.strerror or exc}", source=source) from None
+        raise InputError(f"cannot read file: {getattr(exc, 'strerror', None) or exc}", source=source) from None
     if not lines:
         raise InputError("file is empty (no header line)", source=source)
     head = lines[0][1]
