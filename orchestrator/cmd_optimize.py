@@ -35,7 +35,7 @@ def register(sub) -> None:
     p.add_argument("--roads", default=None, metavar="LIST",
                    help="random roads of the metrics without a road (default: the roads the "
                         "objectives name, else gravel)")
-    p.add_argument("--max-static-mm", type=positive_float, default=30.0, metavar="MM",
+    p.add_argument("--max-static-mm", type=_limit, default=30.0, metavar="MM",
                    help="largest static deflection under the patient (default 30; inf: none)")
     p.add_argument("--check-bump", action="store_true",
                    help="also require no limiter contact on the default bump")
@@ -66,6 +66,18 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder")
     p.add_argument("--json", action="store_true", help="print optimize.json to stdout")
     p.set_defaults(func=main)
+
+
+def _limit(text: str) -> float:
+    """A positive number of mm, or inf (no limit)."""
+    import argparse
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive (or inf), got {text}")
+    return value
 
 
 def config_from_args(args):

@@ -55,7 +55,7 @@ class Budget:
     bump_duration: float = 5.0
 
 
-FULL = Budget("full", 20.0, 24, 16, 12, 8, 4)
+FULL = Budget("full", 20.0, 24, 16, 16, 12, 4)
 QUICK = Budget("quick", 5.0, 6, 2, 4, 1, 0, 3.0)
 
 WIRE_VARS = ("Isolator.kz=3000:60000", "Isolator.kx,ky=5000:60000",
@@ -63,10 +63,10 @@ WIRE_VARS = ("Isolator.kz=3000:60000", "Isolator.kx,ky=5000:60000",
              "Isolator.mount1_dy,-mount2_dy,mount3_dy,-mount4_dy=0.1:0.275",
              "Isolator.orient_roll=0:40", "Isolator.mount4_active=0:1")
 DAMPED_VARS = ("Isolator.kz=1000:40000", "Isolator.cz=20:4000")
-TWO_STAGE_VARS = ("Isolator.kz=2000:40000", "Isolator.k2=1000:80000", "Isolator.gap=0.002:0.08",
+TWO_STAGE_VARS = ("Isolator.kz=1000:40000", "Isolator.k2=1000:80000", "Isolator.gap=0.002:0.2",
                   "Isolator.cz=20:4000")
-SEMI_VARS = ("Isolator.kz=9000:40000", "Isolator.c_sky=0:20000", "Isolator.c_min=0:300",
-             "Isolator.c_max=500:10000", "Isolator.cz=0:400")
+SEMI_VARS = ("Isolator.kz=9000:40000", "Isolator.c_sky=0:3000", "Isolator.c_min=0:300",
+             "Isolator.c_max=1000:30000", "Isolator.cz=0:300")
 QZS_VARS = ("Isolator.kz=10000:60000", "Isolator.qzs_factor=0.02:0.5",
             "Isolator.qzs_L0=0.055:0.15", "Isolator.cz=20:2000")
 SL_VARS = ("Isolator.kz=2000:20000", "Isolator.cz=20:3000")

@@ -164,7 +164,11 @@ def markdown(study: dict, checks: dict) -> str:
     L += ["## 4. Two-stage wire rope schemes (TwoStage arrangement 1..4)", "",
           f"Thesis best scheme: k1 = {t['kz']:g} N/m, k2 = {t['k2']:g} N/m, η = "
           f"{t['eta_gravel']} % / {t['eta_asphalt']} %. Arrangements: 1 parallel symmetric, "
-          f"2 parallel compression-only, 3 series symmetric, 4 series compression-only.", ""]
+          f"2 parallel compression-only, 3 series symmetric, 4 series compression-only. Under "
+          f"the patient's weight a mount never extends past its free length, so 2 behaves as 1 "
+          f"and 4 as 3 (same seed, same designs, same figures); and since every two-stage law "
+          f"only stiffens past its kink, no two-stage spring is dynamically softer than a "
+          f"linear one of the same static deflection.", ""]
     L += _table([_row(f) for f in _step(study, "two_stage")])
     L += ["## 5. Semi-active (skyhook) within 30 mm", "", "Thesis: not studied.", ""]
     L += _table([_row(f) for f in _step(study, "semi_active")])
@@ -199,7 +203,7 @@ def _checks_md(c: dict) -> list[str]:
     s = c["semi_active_vs_passive"]
 
     def txt(x):
-        return "–" if x is None else (f"{x['label']}: {x['static_mm']:.1f} mm, η "
+        return "–" if x is None else (f"{x['label']}: {_f(x['static_mm'])} mm, η "
                                       f"{x['eta_gravel']:.1f} / {x['eta_asphalt']:.1f} %")
     L.append(f"- within {LIMIT_MM:g} mm (FMU): best semi-active {txt(s['semi_active'])}; best "
              f"linear passive {txt(s['best_passive_linear'])}; best QZS {txt(s['best_qzs'])}. "

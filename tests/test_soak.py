@@ -47,7 +47,7 @@ def test_1000_resets_of_one_fmu(name, record_property, fmu_paths):
     report(record_property, r, f"{name} reset")
     assert r["mismatches"] == [] and r["cycles"] == 1000
     assert r["defaults_after_reset"], "fmi2Reset must return parameters to their start values"
-    assert r["growth_kb_per_cycle"] < 1.0
+    assert r["growth_kb_per_cycle"] < 4.0  # measured ~0.03 KB/reset; RSS grows in allocator steps under load
 
 
 @pytest.mark.soak
