@@ -83,12 +83,22 @@ def _fmu_drive(scenario, fmu_paths) -> _Drive:
     return _Drive(res.data[:, 0], lambda lab: res.data[:, cols[lab]] if lab in cols else None)
 
 
-def _screen_drive(scenario, backend) -> _Drive:
+def _screen_drive(scenario, backend, notes=None) -> _Drive:
+    """A screened drive; a linear one whose mounts leave the range where their force law is
+    linear is re-driven on the monolithic screen (screen.linearity_error)."""
     from . import screen
     from .scenario import prepare
     _, params = prepare(scenario)
-    fn = screen.linear_signals if backend == "linear" else screen.monolithic_signals
-    t, sig = fn(params, scenario.isolator, scenario.duration, OUTPUT_DT)
+    if backend == "linear":
+        t, sig = screen.linear_signals(params, scenario.isolator, scenario.duration, OUTPUT_DT)
+        err, mount = screen.linearity_error(params, scenario.isolator, sig)
+        if err > screen.LINEARITY_TOL:
+            if notes is not None:
+                notes.append(f"{scenario.road}: linear screen left (mount {mount} force law "
+                             f"{err:.0%} off its tangent), monolithic used")
+            backend = "monolithic"
+    if backend == "monolithic":
+        t, sig = screen.monolithic_signals(params, scenario.isolator, scenario.duration, OUTPUT_DT)
     for label, arr in sig.items():
         if not np.all(np.isfinite(arr)):
             from stretcher_fmi.errors import DivergenceError
@@ -157,7 +167,7 @@ def evaluate(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -> dic
     t0 = time.perf_counter()
     out = {"design": dict(design), "backend": spec.backend, "ok": True, "error": None,
            "skipped": False, "static_mm": math.nan, "clearance_mm": math.nan,
-           "roads": {}, "bump": None}
+           "roads": {}, "bump": None, "notes": []}
     try:
         out["static_mm"], out["clearance_mm"] = static_state(spec, design)
         if spec.skip_static_mm is not None and out["static_mm"] > spec.skip_static_mm:
@@ -165,9 +175,10 @@ def evaluate(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -> dic
         else:
             clr = out["clearance_mm"] * 1e-3
             for road in spec.roads:
-                out["roads"][road] = road_metrics(_drive(spec, road, design, fmu_paths), clr)
+                drive = _drive(spec, road, design, fmu_paths, notes=out["notes"])
+                out["roads"][road] = road_metrics(drive, clr)
             if spec.bump:
-                drive = _drive(spec, "bump", design, fmu_paths, spec.bump_duration)
+                drive = _drive(spec, "bump", design, fmu_paths, spec.bump_duration, out["notes"])
                 out["bump"] = bump_metrics(drive, clr)
     except (StretcherError, ArithmeticError, ValueError, RuntimeError,
             np.linalg.LinAlgError) as exc:
@@ -177,11 +188,11 @@ def evaluate(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -> dic
     return out
 
 
-def _drive(spec, road, design, fmu_paths, duration=None) -> _Drive:
+def _drive(spec, road, design, fmu_paths, duration=None, notes=None) -> _Drive:
     sc = spec.scenario(road, design, duration)
     if spec.backend == "fmu":
         return _fmu_drive(sc, fmu_paths)
-    return _screen_drive(sc, spec.backend)
+    return _screen_drive(sc, spec.backend, notes)
 
 
 def evaluate_task(item, fmu_paths=None) -> dict:

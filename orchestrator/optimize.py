@@ -312,6 +312,7 @@ def report(state: State, executor=None, complete: bool = True, reruns: dict | No
         "complete": complete, "generations_done": len(state.generations),
         "n_evaluations": len(state.evaluations), "n_failed": len(failures),
         "n_feasible": sum(feasible(config, r) for r in state.evaluations),
+        "n_screen_fallbacks": sum(bool(r.get("notes")) for r in state.evaluations),
         "failures": failures, "wall_s": state.wall_s,
         "best": [{"index": k, "design": state.evaluations[k]["design"],
                   "screen" if config.screen else "fmu": summary(state.evaluations[k]),

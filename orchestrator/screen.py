@@ -21,6 +21,15 @@ Road physics (same seed, same profile) as the co-simulation:
   softening rope or QZS mechanism at equilibrium otherwise. The skyhook law has no tangent
   at rest (it switches with the sign of the velocities), so SemiActive is refused.
 
+  A posteriori check (``linearity_error``): over the range of z deviations each mount
+  actually went through in the screened drive, the isolator's true quasi-static force law
+  (``force_deflection``) is compared with its tangent at rest. Where they part by more than
+  LINEARITY_TOL of the tangent force (a two-stage kink inside the stroke, the limiter, strong
+  softening) the screen is not trusted: ``design_eval`` re-drives that design on the
+  monolithic screen. Found necessary: without it the optimiser favours two-stage designs
+  whose static point sits just below the kink, where the tangent model shows a soft mount
+  that the real one is not (screened 36 %, FMU −12 %).
+
 Both return (t, signals) with signals keyed "Instance.output" like the master's recorder.
 Imports scipy (monolithic); not part of any FMU.
 """
@@ -33,6 +42,7 @@ import numpy as np
 from stretcher_fmi.errors import InputError
 
 NOT_LINEARISABLE = ("SemiActive",)
+LINEARITY_TOL = 0.05
 _H = 1e-7  # central-difference step of the isolator linearisation (m, m/s)
 LINEAR_OUTPUTS = ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az",
                   "Occupant.head_az") + tuple(f"Isolator.defl{i}_z" for i in range(1, 5))
@@ -179,3 +189,31 @@ def linear_signals(params: dict, isolator: str, duration: float, output_dt: floa
     for lab, off in chain.offsets.items():
         out[lab] = out[lab] + off
     return t, out
+
+
+def linearity_error(params: dict, isolator: str, signals: dict) -> tuple[float, int]:
+    """Largest relative departure of the true quasi-static vertical force law from its
+    tangent at rest, over each mount's screened z deviation range; (error, mount)."""
+    from stretcher_fmi.isolators import VARIANTS
+    iso = VARIANTS[isolator](**params["Isolator"])
+    worst, where = 0.0, 0
+    for i in range(1, 5):
+        d = signals.get(f"Isolator.defl{i}_z")
+        if d is None or not iso._is_active[i - 1]:
+            continue
+        dev = d - d[0]
+        lo, hi = float(dev.min()), float(dev.max())
+        if hi - lo <= 0.0:
+            continue
+        grid = np.linspace(lo, hi, 41)
+        f0, fp, fm = iso.force_deflection([0.0, _H, -_H], "z", i)
+        k = (fp - fm) / (2.0 * _H)
+        true = np.asarray(iso.force_deflection(grid, "z", i)) - f0
+        scale = abs(k) * max(abs(lo), abs(hi))
+        if scale <= 0.0:
+            continue
+        err = float(np.max(np.abs(true - k * grid))) / scale
+        if err > worst:
+            worst, where = err, i
+    return worst, where
+

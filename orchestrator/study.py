@@ -11,8 +11,9 @@ Steps (the thesis's order; each is an ``optimize`` run on a screen, see below):
 4. the four two-stage schemes (TwoStage arrangement 1..4), the same mapping each;
 5. semi-active (SemiActive skyhook) within 30 mm;
 6. issue 9's QuasiZeroStiffness (within 30 mm) and SelfLevelling (levelled height);
-7. shock study of the finalists on the default bump (50 mm half-sine, 0.5 m, 40 km/h):
-   peak accelerations, shock efficiency, peak relative displacement, settling time.
+7. shock study of the finalists with ``shock_study`` (the `shock` command's definitions:
+   50 mm half-sine bump, 0.5 m long, 30 km/h): peak accelerations, shock efficiency, peak
+   relative displacement, settling time, limiter contacts.
 
 A single objective is the WORSE of the two roads' η (a design must meet 30 % on both).
 Screens: the linearised chain (``screen.linear_signals``) for the linear and piecewise-
@@ -52,11 +53,10 @@ class Budget:
     pop_nl: int         # monolithic-screen runs (SemiActive, QZS)
     gens_nl: int
     front_picks: int    # extra front points of the Damped map verified through the FMUs
-    bump_duration: float = 5.0
 
 
 FULL = Budget("full", 20.0, 24, 16, 16, 12, 4)
-QUICK = Budget("quick", 5.0, 6, 2, 4, 1, 0, 3.0)
+QUICK = Budget("quick", 5.0, 6, 2, 4, 1, 0)
 
 WIRE_VARS = ("Isolator.kz=3000:60000", "Isolator.kx,ky=5000:60000",
              "Isolator.mount1_dx,mount2_dx=0.4:0.95", "Isolator.-mount3_dx,-mount4_dx=0.4:0.95",
@@ -194,15 +194,34 @@ class ThesisStudy:
         return e
 
     def _verify(self) -> None:
-        """Every finalist through the FMU chain: both roads and the bump, one batch."""
+        """Every finalist through the FMU chain on both roads, and its shock run; one batch."""
         self.progress(f"FMU runs of {len(self.finalists)} finalists")
         items = []
         for f in self.finalists:
             spec = EvalSpec(isolator=f["variant"], roads=ROADS, duration=self.b.duration,
-                            backend="fmu", bump=True, bump_duration=self.b.bump_duration)
+                            backend="fmu")
             items.append((f["design"], spec))
+        shocks = [(f["variant"], f["design"]) for f in self.finalists]
         for f, res in zip(self.finalists, self.ex.map(evaluate_task, items)):
             f["fmu"] = res
+        self.progress("shock study of the finalists")
+        for f, res in zip(self.finalists, self.ex.map(shock_task, shocks)):
+            f["shock"] = res
+
+
+def shock_task(item, fmu_paths=None) -> dict:
+    """The `shock` command's bump run of one design (orchestrator.shock_study); never raises.
+    shock_study locates the FMUs itself (its local cache), so on a Dask cluster the workers
+    need an FMU build of their own for this step."""
+    from stretcher_fmi.errors import StretcherError
+
+    from .shock_study import ShockSpec, run_shock
+    variant, design = item
+    try:
+        res = run_shock(ShockSpec(variants=[variant], overrides=dict(design)), variant)
+    except (StretcherError, ArithmeticError, ValueError, RuntimeError) as exc:
+        return {"ok": False, "error": " ".join(str(exc).split())}
+    return {"ok": True, "error": None, "speed_kmh": 30.0, **res["figures"]}
 
 
 def run_thesis_study(quick: bool, executor, seed: int = 1, progress=None) -> dict:

@@ -176,16 +176,19 @@ def markdown(study: dict, checks: dict) -> str:
     L += _table([_row(f) for f in _step(study, "issue9")])
     L += ["![static deflection vs efficiency](deflection_vs_efficiency.png)", ""]
     s = th["shock"]
-    L += ["## 7. Shock study of the finalists (default bump: 50 mm half-sine, 0.5 m)", "",
+    L += ["## 7. Shock study of the finalists (50 mm half-sine bump, 0.5 m, 30 km/h)", "",
           f"Thesis (best two-stage scheme, Simulink): shock efficiency {s['efficiency_pct']} %, "
-          f"peak relative displacement {s['peak_displacement_mm']} mm. Ours (FMU chain, "
-          f"Vehicle over the bump at 40 km/h):", ""]
+          f"peak relative displacement {s['peak_displacement_mm']} mm. Ours (FMU chain, the "
+          f"vehicle over the bump as `stretcher-fmi shock` runs it):", ""]
     rows = []
     for f in study["finalists"]:
-        bm = (f.get("fmu") or {}).get("bump") or {}
-        rows.append([f["label"], _f(bm.get("peak_floor"), "{:.2f}"), _f(bm.get("peak_deck"), "{:.2f}"),
-                     _f(bm.get("shock_efficiency_pct")), _f(bm.get("stroke_mm"), "{:.2f}"),
-                     _f(bm.get("settling_time_s"), "{:.2f}"), bm.get("contacts", "–")])
+        bm = f.get("shock") or {}
+        if not bm.get("ok", False):
+            rows.append([f["label"], "–", "–", "–", "–", "–", f"FAILED: {bm.get('error')}"])
+            continue
+        rows.append([f["label"], _f(bm["peak_floor_acc"], "{:.2f}"), _f(bm["peak_deck_acc"], "{:.2f}"),
+                     _f(bm["shock_efficiency_pct"]), _f(bm["peak_relative_displacement_mm"], "{:.2f}"),
+                     _f(bm["settling_time_s"], "{:.2f}"), bm["limiter_contacts"]])
     L += _table(rows, ["design", "peak floor m/s²", "peak deck m/s²", "shock eff. %",
                        "peak rel. displ. mm", "settling s", "limiter contacts"])
     L += ["![shock](shock.png)", ""]
@@ -292,11 +295,11 @@ def fronts_chart(study: dict, path: Path) -> Path:
 
 def shock_chart(study: dict, path: Path) -> Path:
     plt = _plt()
-    fs = [f for f in study["finalists"] if ((f.get("fmu") or {}).get("bump"))]
+    fs = [f for f in study["finalists"] if (f.get("shock") or {}).get("ok")]
     fig, axes = plt.subplots(1, 2, figsize=(13, 0.35 * len(fs) + 2))
     names = [f["label"] for f in fs]
-    eff = [f["fmu"]["bump"]["shock_efficiency_pct"] for f in fs]
-    disp = [f["fmu"]["bump"]["stroke_mm"] for f in fs]
+    eff = [f["shock"]["shock_efficiency_pct"] for f in fs]
+    disp = [f["shock"]["peak_relative_displacement_mm"] for f in fs]
     axes[0].barh(names, eff, color=[COLORS.get(f["variant"], "k") for f in fs])
     axes[0].axvline(THESIS["shock"]["efficiency_pct"], color="r", ls="--", label="thesis 68.69 %")
     axes[0].set_xlabel("shock efficiency (%)")

@@ -122,6 +122,41 @@ def test_linear_screen_matches_monolithic_for_a_linear_chain():
     assert a["stroke_mm"] == pytest.approx(b["stroke_mm"], rel=0.02)
 
 
+def test_linearity_check_finds_a_two_stage_kink_inside_the_stroke():
+    """Parallel two-stage spring whose kink lies δ below the static point, stroke ±a with
+    a > δ: beyond the kink the law gains k2·(|d| − δ), so the largest departure from the
+    tangent k1 is k2·(a − δ) against the tangent force k1·a (closed form)."""
+    from orchestrator.scenario import Scenario, prepare
+    from orchestrator.screen import LINEARITY_TOL, linearity_error
+    k1, k2, gap, a = 10000.0, 30000.0, 0.032, 0.006
+    _, params = prepare(Scenario(isolator="TwoStage", road="gravel", duration=1.0, overrides={
+        "Isolator.kz": k1, "Isolator.k2": k2, "Isolator.gap": gap, "Isolator.cz": 100.0,
+        "Isolator.limiter_clearance": 0.05}))
+    from stretcher_fmi.isolators import TwoStage
+    sag = TwoStage(**params["Isolator"]).static_sag()
+    swing = a * np.sin(np.linspace(0.0, 2.0 * np.pi, 401))  # starts at rest, spans ±a
+    sig = {f"Isolator.defl{i}_z": -sag[i - 1] + swing for i in range(1, 5)}
+    err, mount = linearity_error(params, "TwoStage", sig)
+    delta = gap - max(sag)  # the most loaded mount is nearest to its kink
+    assert 0 < delta < a and err > LINEARITY_TOL
+    assert err == pytest.approx(k2 * (a - delta) / (k1 * a), rel=0.02)
+    _, params = prepare(Scenario(isolator="Damped", road="gravel", duration=1.0,
+                                 overrides={"Isolator.limiter_clearance": 0.05}))
+    sig = {f"Isolator.defl{i}_z": -0.1 + swing for i in range(1, 5)}
+    assert linearity_error(params, "Damped", sig)[0] < 1e-6  # a linear spring
+
+
+def test_linear_screen_falls_back_near_a_kink():
+    design = {"Isolator.kz": 3220.0, "Isolator.k2": 22420.0, "Isolator.gap": 0.0891,
+              "Isolator.cz": 263.0}  # static 87.6 mm, kink at 89.1 mm: inside the stroke
+    lin = evaluate(design, EvalSpec(isolator="TwoStage", roads=("gravel",), duration=4.0,
+                                    backend="linear"))
+    mono = evaluate(design, EvalSpec(isolator="TwoStage", roads=("gravel",), duration=4.0,
+                                     backend="monolithic"))
+    assert lin["notes"] and "monolithic used" in lin["notes"][0]
+    assert lin["roads"] == mono["roads"]
+
+
 def test_linear_screen_refuses_skyhook():
     r = evaluate({}, EvalSpec(isolator="SemiActive", roads=("gravel",), duration=2.0,
                               backend="linear"))

@@ -51,8 +51,12 @@ def test_study_thesis_quick(tmp_path, fmu_paths):
     for f in study["finalists"]:  # every finalist ran through the FMUs on both roads and the bump
         r = f["fmu"]
         assert r["ok"] and r["backend"] == "fmu", (f["label"], r["error"])
-        assert set(r["roads"]) == {"gravel", "asphalt"} and r["bump"] is not None
+        assert set(r["roads"]) == {"gravel", "asphalt"}
         assert all(math.isfinite(x["efficiency_pct"]) for x in r["roads"].values())
+        s = f["shock"]
+        assert s["ok"], s["error"]
+        assert s["shock_efficiency_pct"] == pytest.approx(
+            (1 - s["peak_deck_acc"] / s["peak_floor_acc"]) * 100)
     # the screen is the FMU chain's figure for the linear Damped designs (within 1 point)
     for f in study["finalists"]:
         if f["variant"] == "Damped" and f["screened"]:
