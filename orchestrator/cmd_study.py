@@ -16,7 +16,7 @@ def register(sub) -> None:
                     "study.json and PNG figures to --out, each figure beside the thesis's.")
     p.add_argument("which", choices=["thesis"], help="the study to run")
     p.add_argument("--quick", action="store_true",
-                   help="reduced budget (6 s drives, tiny populations): a few minutes")
+                   help="reduced budget (5 s drives, tiny populations): a few minutes")
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="local processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
