@@ -176,7 +176,12 @@ def run_monolithic(duration, method):
     from stretcher_fmi.monolithic import simulate_monolithic
     sc = scenario(duration)
     _, params = prepare(sc)
-    t, sig = simulate_monolithic(params, duration, sc.step, isolator=sc.isolator, method=method)
+    if method == "linear":  # the linearised chain solved in the frequency domain (screen.py)
+        from orchestrator.screen import linear_signals
+        t, sig = linear_signals(params, sc.isolator, duration, sc.step)
+    else:
+        t, sig = simulate_monolithic(params, duration, sc.step, isolator=sc.isolator,
+                                     method=method)
     cols = ["time"] + [s for s in RECORDED if s in sig]
     data = np.column_stack([t] + [sig[c] for c in cols[1:]])
     return _summary_of(cols, data, duration, 1.0)
@@ -265,8 +270,10 @@ def main(argv=None) -> int:
                     help="drive length of the memory measurement (600)")
     ap.add_argument("--compare-duration", type=float, default=10.0,
                     help="simulated seconds per variant in the compare speed-up (10)")
-    ap.add_argument("--mono-methods", default="DOP853,fast",
-                    help="monolithic methods to time, comma-separated (DOP853,fast)")
+    ap.add_argument("--mono-methods", default="DOP853,fast,linear",
+                    help="monolithic methods to time, comma-separated: DOP853, fast (exact "
+                         "linear steps, nonlinear isolator), linear (linearised chain in the "
+                         "frequency domain, the optimiser's screen) (DOP853,fast,linear)")
     ap.add_argument("--skip", default="", help="comma-separated stages to skip: "
                     "cosim,instrumented,monolithic,libcosim,compare")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
@@ -316,8 +323,9 @@ def main(argv=None) -> int:
             ws.append(w)
             cs.append(c)
             aw = res.summary["deck"]["aw_z"]
+            pw = res.summary["pelvis"]["aw_z"]
         show("cosim", {"wall_s": _median(ws), "cpu_s": _median(cs), "rtf": D / _median(ws),
-                       "rtf_cpu": D / _median(cs), "deck_aw_z": aw, "walls": ws,
+                       "rtf_cpu": D / _median(cs), "deck_aw_z": aw, "pelvis_aw_z": pw, "walls": ws,
                        "rss_mb": _rss_mb()})
 
     if "instrumented" not in skip:
@@ -364,11 +372,13 @@ def main(argv=None) -> int:
                 ws.append(w)
                 cs.append(c)
                 aw = s["deck"]["aw_z"]
+                pw = s["pelvis"]["aw_z"]
             if err:
                 show(f"monolithic {method}", {"error": err})
                 continue
             show(f"monolithic {method}", {"wall_s": _median(ws), "cpu_s": _median(cs),
                                           "rtf": D / _median(ws), "deck_aw_z": aw,
+                                          "pelvis_aw_z": pw,
                                           "walls": ws, "rss_mb": _rss_mb()})
 
     if "libcosim" not in skip:
@@ -412,11 +422,19 @@ def main(argv=None) -> int:
             lines.append((f"cosim / monolithic {method} (speed-up of the monolithic)", r, None))
     mono_fast = st.get("monolithic fast", {}).get("wall_s")
     mono_ref = st.get("monolithic DOP853", {}).get("wall_s")
+    mono_lin = st.get("monolithic linear", {}).get("wall_s")
     if cos and mono_fast:
         lines.append(("monolithic fast >= 10x faster than cosim", cos / mono_fast, cos / mono_fast >= 10))
+    if cos and mono_lin:
+        lines.append(("monolithic linear screen >= 10x faster than cosim", cos / mono_lin,
+                      cos / mono_lin >= 10))
     if cos and mono_ref:
         lines.append(("cosim within 5x of monolithic DOP853 (cosim/mono <= 5)", cos / mono_ref,
                       cos / mono_ref <= 5))
+        for part in ("deck", "pelvis"):  # the default step's accuracy condition of the targets
+            a, b = st["cosim"][f"{part}_aw_z"], st["monolithic DOP853"][f"{part}_aw_z"]
+            err = abs(a / b - 1.0) * 100.0
+            lines.append((f"cosim {part} a_w,z vs monolithic DOP853, % (<= 1)", err, err <= 1.0))
     for key in ("libcosim", "libcosim (1 core)"):
         lc = st.get(key, {}).get("wall_s")
         if cos and lc:

@@ -100,6 +100,23 @@ def _gil_held(slave, names):
         return tuple(raw[name] for name in names)
 
 
+def _untyped(slave, names):
+    """fmi2GetReal/fmi2SetReal without argtypes, called with arguments that are already
+    ctypes objects (component pointer, value-reference array, size, value pointer): ctypes
+    then converts nothing, about 1 µs less per call than fmpy's POINTER argtypes (measured,
+    benchmarks/bench_cosim.py). None if the library cannot be reopened."""
+    try:
+        lib = ctypes.PyDLL(None, handle=slave.dll._handle)
+    except (AttributeError, OSError):  # pragma: no cover - unusual fmpy/library
+        return None
+    out = []
+    for name in names:
+        f = lib[name]  # a fresh function object: fmpy's typed one stays as it is
+        f.argtypes, f.restype = None, ctypes.c_int
+        out.append(f)
+    return tuple(out)
+
+
 # fmpy's logger proxy forwards every FMU's messages to the logger registered last, so one
 # shared logger routes them by instance name (a per-instance closure would see only the
 # messages of the newest instance).
@@ -147,6 +164,13 @@ class FmuInstance:
         self._c = self.slave.component
         self._do_step, self._get_real, self._set_real = _gil_held(
             self.slave, ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal"))
+        untyped = _untyped(self.slave, ("fmi2GetReal", "fmi2SetReal"))
+        self._cv = ctypes.c_void_p(self._c)
+        if untyped is not None:
+            self._get_real, self._set_real = untyped
+            self._c_arg = self._cv
+        else:  # pragma: no cover
+            self._c_arg = self._c
         self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
         self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
         self.dependencies = {u.variable.name: {d.name for d in (u.dependencies or [])}
@@ -171,6 +195,8 @@ class FmuInstance:
         self.out_buf = np.zeros(len(self.out_names)) if out_buf is None else out_buf
         self._n_in, self._n_out = len(self.in_names), len(self.out_names)
         self._out_ptr = self.out_buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        # the argument tuples of the per-step calls, built once (see _untyped)
+        self._get_args = (self._c_arg, self.out_vr, ctypes.c_size_t(self._n_out), self._out_ptr)
         self.set_input_buffer(np.zeros(len(self.in_names)))
         self.sources_of: set[str] = set()
         self._take = None          # (Y.take, index array) or None: nothing to copy
@@ -179,6 +205,7 @@ class FmuInstance:
     def set_input_buffer(self, buf) -> None:
         self.in_buf = buf
         self._in_ptr = buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._set_args = (self._c_arg, self.in_vr, ctypes.c_size_t(self._n_in), self._in_ptr)
 
     def pull(self) -> None:
         """Copy connected source outputs (from the master's Y) into the input buffer."""
@@ -193,13 +220,13 @@ class FmuInstance:
 
     def set_inputs(self, t: float) -> None:
         if self._n_in:
-            status = self._set_real(self._c, self.in_vr, self._n_in, self._in_ptr)
+            status = self._set_real(*self._set_args)
             if status > 1:
                 self._raise("fmi2SetReal", status, t)
 
     def get_outputs(self, t: float) -> None:
         if self._n_out:
-            status = self._get_real(self._c, self.out_vr, self._n_out, self._out_ptr)
+            status = self._get_real(*self._get_args)
             if status > 1:
                 self._raise("fmi2GetReal", status, t)
 
@@ -275,25 +302,60 @@ class FmuInstance:
 
 # ---- algorithms ---------------------------------------------------------------------------
 class GaussSeidel:
+    """Sources (state outputs) set their inputs and step; then every FMU steps; sources give
+    their outputs at t + h; direct-feedthrough FMUs then take their inputs at t + h and give
+    their outputs. ``prepare`` flattens that order into tuples of raw calls and prebuilt
+    ctypes arguments, so a step runs no per-instance Python method (issue 7)."""
+
     name = "gauss-seidel"
+
+    def prepare(self, m: "Master") -> None:
+        def pull(inst):
+            return inst.pull if inst._take is not None else None
+
+        self._pre = [(inst, pull(inst), inst._set_real, inst._set_args)
+                     for inst in m.sources if inst._n_in]
+        self._steps = [(inst, inst._do_step, inst._c) for inst in m.instances]
+        self._post = [(inst, inst._get_real, inst._get_args)
+                      for inst in m.sources if inst._n_out]
+        self._feed = [(inst, pull(inst), inst._set_real if inst._n_in else None, inst._set_args,
+                       inst._get_real if inst._n_out else None, inst._get_args)
+                      for inst in m.feedthrough]
 
     def step(self, m: "Master", t: float, h: float) -> None:
         t1 = t + h
-        for inst in m.sources:
-            inst.pull()
-            inst.set_inputs(t)
-        for inst in m.instances:
-            inst.do_step(t, h)
-        for inst in m.sources:
-            inst.get_outputs(t1)
-        for inst in m.feedthrough:
-            inst.pull()
-            inst.set_inputs(t1)
-            inst.get_outputs(t1)
+        for inst, pull, set_real, args in self._pre:
+            if pull is not None:
+                pull()
+            status = set_real(*args)
+            if status > 1:
+                inst._raise("fmi2SetReal", status, t)
+        for inst, do_step, c in self._steps:
+            status = do_step(c, t, h, 1)
+            if status > 1:
+                inst._raise("fmi2DoStep", status, t)
+        for inst, get_real, args in self._post:
+            status = get_real(*args)
+            if status > 1:
+                inst._raise("fmi2GetReal", status, t1)
+        for inst, pull, set_real, set_args, get_real, get_args in self._feed:
+            if pull is not None:
+                pull()
+            if set_real is not None:
+                status = set_real(*set_args)
+                if status > 1:
+                    inst._raise("fmi2SetReal", status, t1)
+            if get_real is not None:
+                status = get_real(*get_args)
+                if status > 1:
+                    inst._raise("fmi2GetReal", status, t1)
 
 
 class Jacobi:
     name = "jacobi"
+
+    def prepare(self, m: "Master") -> None:
+        pass
 
     def step(self, m: "Master", t: float, h: float) -> None:
         for inst in m.instances:
@@ -448,6 +510,7 @@ class Master:
             inst.pull()
             inst.set_inputs(start)
             inst.get_outputs(start)
+        self.algorithm.prepare(self)
 
     def run(self, observers: list[Observer] = (), progress=None) -> None:
         n_steps = int(round((self.stop_time - self.start_time) / self.h))

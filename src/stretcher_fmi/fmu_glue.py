@@ -25,6 +25,8 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from .errors import SimulationError
 
+# inputs (m, m/s, N) within this bound cannot overflow an output map: lazy steps allowed
+_SANE = 1e3
 _KINDS = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
 
 
@@ -52,6 +54,9 @@ class ComponentSlave(Fmi2Slave):
         self._initialized = False
         self._setup_pending = False
         self._stale = True
+        # outputs of the last step still to be formed from the extrapolated inputs (lazy step)
+        self._step_pending = False
+        self._lazy_step = bool(getattr(cls, "LAZY_STEP_OUTPUTS", False))
         for spec in cls.parameter_specs():
             self._register_parameter(spec)
         self._i0 = len(self.vars)
@@ -197,6 +202,7 @@ class ComponentSlave(Fmi2Slave):
         except Exception as exc:  # e.g. a parameter set after initialisation: fmi2Fatal
             self._fail("fmi2SetReal", exc)
         self._stale = True
+        self._step_pending = False
 
     def _set_plan(self, vrs):
         """(vrs, fn(self, values)) for a batch of value references, cached."""
@@ -239,7 +245,11 @@ class ComponentSlave(Fmi2Slave):
                 self._setup_pending = False
             except Exception:
                 pass
-        self._y = self.model.outputs(self._time, self._u)
+        if self._step_pending:  # a lazy step's outputs: as step_outputs would have given them
+            self._y = self.model.outputs(self._time, self.model.extrapolated_inputs(self._u))
+            self._step_pending = False
+        else:
+            self._y = self.model.outputs(self._time, self._u)
         self._stale = False
 
     # ---- FMI calls ----------------------------------------------------------------------
@@ -265,6 +275,9 @@ class ComponentSlave(Fmi2Slave):
             return self._discard("fmi2DoStep", "called before initialisation")
         if not step_size > 0.0:
             return self._discard("fmi2DoStep", f"communication step must be positive, got {step_size!r}")
+        u = self._u
+        if self._lazy_step and u and isfinite(sum(u)) and max(u) < _SANE and min(u) > -_SANE:
+            return self._do_step_lazy(current_time, step_size)
         try:
             y = self.model.step_outputs(current_time, step_size, self._u)
             # a sum of floats is non-finite iff a term is (or it overflows, also a failure)
@@ -279,6 +292,27 @@ class ComponentSlave(Fmi2Slave):
         self._stale = False
         return True
 
+    def _do_step_lazy(self, current_time, step_size):
+        """For direct-feedthrough components (Component.LAZY_STEP_OUTPUTS) with plausible
+        inputs: step the states only and form the outputs when they are read. A Gauss-Seidel
+        master sets new inputs before it reads, so the outputs at the extrapolated inputs
+        would be thrown away; read without new inputs they are exactly those of step_outputs.
+        Non-finite or absurd inputs (beyond ±_SANE) take the checked path of do_step, so
+        they still fail the step that received them."""
+        model = self.model
+        try:
+            model.do_step(current_time, step_size, self._u)
+            finite = isfinite(sum(model.x))
+        except Exception as exc:
+            return self._discard("fmi2DoStep", f"{type(exc).__name__}: {exc}")
+        if not finite:
+            return self._discard("fmi2DoStep", f"non-finite state at t={current_time + step_size:.6g} s; "
+                                               f"try a smaller step")
+        self._time = current_time + step_size
+        self._stale = True
+        self._step_pending = True
+        return True
+
     def _discard(self, call, message):
         self.log(f"{self.instance_name} ({type(self.model).__name__}) {call}: {message}", Fmi2Status.error)
         return False
@@ -288,11 +322,17 @@ class ComponentSlave(Fmi2Slave):
         self._initialized = False
         self.model.reset()
         self._stale = True
+        self._step_pending = False
 
     # ---- FMU state: everything that determines the future, JSON-serialisable ----------------
-    _MEMORY = ("_u_prev", "_u_last_rate", "_h_last")
+    _MEMORY = ("_u_prev", "_u_last_rate", "_h_last", "_u_pp", "_lazy_rate")
 
     def _get_fmu_state(self):
+        if self._stale:  # the saved outputs must be those of the saved inputs and states
+            try:
+                self._refresh_outputs()
+            except Exception:  # an output map that fails now fails again after restore
+                pass
         m = self.model
         state = {"r": list(self._r), "u": list(self._u), "y": list(self._y),
                  "time": self._time, "init": self._initialized,
@@ -325,6 +365,7 @@ class ComponentSlave(Fmi2Slave):
         if "extra" in state:
             m.set_extra_state(state["extra"])
         self._stale = False
+        self._step_pending = False
 
     def _fail(self, call, exc):
         msg = f"{self.instance_name} ({type(self.model).__name__}) {call}: {exc}"
@@ -348,8 +389,31 @@ def component_fmu(component_cls):
     script_globals = sys._getframe(1).f_globals
 
     def wrap(cls):
-        return type(cls.__name__, (ComponentSlave,),
-                    {"COMPONENT": component_cls, "__module__": cls.__module__,
-                     "__doc__": cls.__doc__ or component_cls.__doc__,
-                     "_script_globals": script_globals})
+        body = {"COMPONENT": component_cls, "__module__": cls.__module__,
+                "__doc__": cls.__doc__ or component_cls.__doc__,
+                "_script_globals": script_globals}
+        body.update(_own_copies(ComponentSlave, _PER_STEP))
+        return type(cls.__name__, (ComponentSlave,), body)
     return wrap
+
+
+# the glue functions every step runs, copied per FMU class (see _own_copies)
+_PER_STEP = ("do_step", "_do_step_lazy", "get_real", "set_real", "_refresh_outputs")
+
+
+def _own_copies(owner, names):
+    """Fresh copies of owner's functions, each with its own code object.
+
+    CPython 3.11+ specialises bytecode in place, per code object, for the types it meets: one
+    glue function shared by four FMU classes (and their four model classes) keeps falling
+    back to the generic path. A copy per class stays monomorphic (measured ~1.5x faster per
+    FMI call in the full chain, benchmarks/bench_cosim.py)."""
+    import types
+    out = {}
+    for name in names:
+        f = owner.__dict__[name]
+        g = types.FunctionType(f.__code__.replace(), f.__globals__, f.__name__,
+                               f.__defaults__, f.__closure__)
+        g.__qualname__, g.__doc__, g.__kwdefaults__ = f.__qualname__, f.__doc__, f.__kwdefaults__
+        out[name] = g
+    return out

@@ -13,11 +13,14 @@ numpy + stdlib only: this module runs inside FMUs.
 """
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 
 from .component import LinearStepper
 from .errors import InputError
 
+_frombuffer = np.frombuffer
 DEFAULT_MOUNTS = ((0.95, 0.275), (0.95, -0.275), (-0.95, 0.275), (-0.95, -0.275))
 
 
@@ -83,6 +86,7 @@ class LinearSteppingMixin:
         self._lin_fused = {}
         self._lin_abc = None
         self._lin_out = None
+        self._fast = None
 
     def _lin_matrix(self, h: float):
         cache = getattr(self, "_lin_cache", None)
@@ -134,6 +138,53 @@ class LinearSteppingMixin:
         r = entry[1].dot(np.array([*x, *u, *u_prev, 1.0])).tolist()
         n = entry[2]
         return r[:n], r[n:]
+
+    # ---- the per-step path: one cached matrix, one product --------------------------------
+    def _fused_out_matrix(self):
+        """[C D d] of the outputs at the end of a fused step (override where it is cached)."""
+        return self._lin_out_matrix()
+
+    def _check_rows(self, W):
+        """Rows K over [x; u; u_prev; 1] that must stay >= 0 for the linear step to hold
+        (e.g. tyre loads), or None. W is the state rows of the step."""
+        return None
+
+    def _fast_entry(self, h: float):
+        """(h, [W; Y; K], n, n + ny): state, outputs at t + h and check rows stacked."""
+        W = self._lin_matrix(h)
+        Wo = self._fused_out_matrix()
+        n = len(self.STATES)
+        m = (W.shape[1] - n - 1) // 2
+        C, D, d = Wo[:, :n], Wo[:, n:n + m], Wo[:, -1]
+        Y = C @ W
+        Y[:, n:n + m] += 2.0 * D
+        Y[:, n + m:n + 2 * m] -= D
+        Y[:, -1] += d
+        K = self._check_rows(W)
+        M = np.vstack([W, Y] if K is None else [W, Y, K])
+        # [x; u; u_prev; 1] packed as doubles by struct: half the time of np.array(list)
+        pack = struct.Struct(f"{W.shape[1]}d").pack
+        return (h, np.ascontiguousarray(M).dot, n, n + Y.shape[0], pack)
+
+    def _fast_step_outputs(self, h: float, u):
+        """One communication step and its end outputs from ONE product (the fused step of
+        the class docstring, plus any check rows); the step is committed. Returns the outputs,
+        or None without committing when a check row is negative (the caller falls back)."""
+        e = self._fast
+        if e is None or e[0] != h:
+            e = self._fast = self._fast_entry(h)
+        prev = self._u_prev
+        up = u if prev is None or not self.p["input_extrapolation"] else prev
+        r = e[1](_frombuffer(e[4](*self.x, *u, *up, 1.0))).tolist()
+        n, ny = e[2], e[3]
+        if len(r) > ny and min(r[ny:]) < 0.0:
+            return None
+        self.x = r[:n]
+        self._u_pp = prev
+        self._u_prev = list(u)
+        self._h_last = h
+        self._lazy_rate = True
+        return r[n:ny]
 
     def _lin_commit(self, x1, u, prev, h) -> None:
         """Bookkeeping of an accepted linear step (as Vehicle/Occupant.do_step keep it)."""

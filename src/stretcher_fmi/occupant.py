@@ -277,11 +277,10 @@ class Occupant(LinearSteppingMixin, Component):
         (LinearSteppingMixin._fused_step)."""
         if h <= 0.0:
             return super().step_outputs(t, h, u)
-        prev = self._u_prev
-        up = u if prev is None or not self.p["input_extrapolation"] else prev
-        x1, y = self._fused_step(h, self.x, u, up, self._out)
-        self._lin_commit(x1, u, prev, h)
-        return y
+        return self._fast_step_outputs(h, u)
+
+    def _fused_out_matrix(self):
+        return self._out
 
     def extrapolated_inputs(self, u):
         """As Component.extrapolated_inputs (u + r·h with r from the last step)."""

@@ -223,6 +223,11 @@ class Road(Component):
         self._u_last_rate = [0.0] * len(u)
         self._h_last = h
 
+    def step_outputs(self, t, h, u):
+        """No states and no inputs: a step is the outputs at t + h."""
+        self._h_last = h
+        return self.output_map(t + h, self.x, u)
+
     def output_map(self, t, x, u):
         """[z_fl, z_fr, z_rl, z_rr, vz_fl, vz_fr, vz_rl, vz_rr] at time t (O(1))."""
         c0, w, rear, ncell, tf, tr = self._eval

@@ -311,14 +311,28 @@ class Vehicle(LinearSteppingMixin, Component):
         the step is linear (LinearSteppingMixin._fused_step); otherwise the two calls."""
         if self._asym or h <= 0.0:
             return super().step_outputs(t, h, u)
-        prev = self._u_prev
-        up = u if prev is None or not self.p["input_extrapolation"] else prev
-        x0 = self.x
-        x1, y = self._fused_step(h, x0, u, up, self._lin_out_matrix())
-        if self._lift and not self._tyres_hold(x0, x1, u, up):
-            return super().step_outputs(t, h, u)  # a tyre lifts off: nonlinear step
-        self._lin_commit(x1, u, prev, h)
+        y = self._fast_step_outputs(h, u)
+        if y is None:  # a tyre lifts off (a tyre-load row < 0): nonlinear step
+            return super().step_outputs(t, h, u)
         return y
+
+    def _check_rows(self, W):
+        """With lift-off on: the 8 tyre loads of ``_tyres_hold`` (start of the step, and its
+        end with the road extrapolated to 2u − u_prev) as rows over [x; u; u_prev; 1]."""
+        if not self._lift:
+            return None
+        n, m = len(self.STATES), len(self.INPUTS)
+        kt, ct = self.p["tyre_k"], self.p["tyre_c"]
+        S = np.zeros((4, W.shape[1]))
+        E = np.zeros((4, W.shape[1]))
+        for j in range(4):
+            S[j, 3 + j], S[j, 10 + j] = -kt, -ct
+            S[j, n + j], S[j, n + 4 + j] = kt, ct
+            S[j, -1] = E[j, -1] = self._tyre0[j]
+            E[j, n + j], E[j, n + 4 + j] = 2.0 * kt, 2.0 * ct
+            E[j, n + m + j], E[j, n + m + 4 + j] = -kt, -ct
+            E[j] -= kt * W[3 + j] + ct * W[10 + j]
+        return np.vstack([S, E])
 
     def extrapolated_inputs(self, u):
         """As Component.extrapolated_inputs; the rates of a linear step are formed here."""

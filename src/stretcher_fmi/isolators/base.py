@@ -180,6 +180,7 @@ class IsolatorBase(Component):
     INPUTS = _inputs()
     OUTPUTS = _outputs()
     FEEDTHROUGH = _feedthrough()
+    LAZY_STEP_OUTPUTS = True  # fmu_glue: outputs formed when read (they depend on inputs)
 
     # ---- setup -----------------------------------------------------------------------
     def setup(self) -> None:
@@ -340,11 +341,31 @@ class IsolatorBase(Component):
         """RK4 of the base class when there are live states; otherwise only the bookkeeping
         (input slopes for extrapolation, last inputs)."""
         if self._active_x:
+            self._lazy_rate = False
             super().do_step(t, h, u)
             return
-        self._u_last_rate = self.input_rates(h, u)
+        # the slopes are formed only if the extrapolated inputs are asked for (a
+        # Gauss-Seidel master sets new inputs first); the input lists are never mutated
+        self._u_pp = self._u_prev
+        self._u_prev = u
         self._h_last = h
-        self._u_prev = list(u)
+        self._lazy_rate = True
+
+    def extrapolated_inputs(self, u):
+        """As Component.extrapolated_inputs, with the slopes of a stateless step formed here
+        by the same arithmetic as Component.input_rates ((u − u_prev)·(1/h), then u + r·h)."""
+        if not getattr(self, "_lazy_rate", False):
+            return super().extrapolated_inputs(u)
+        prev, h = self._u_pp, self._h_last
+        if prev is None or not self.p["input_extrapolation"] or h <= 0.0:
+            return u
+        inv = 1.0 / h
+        return [a + (a - b) * inv * h for a, b in zip(u, prev)]
+
+    def reset(self) -> None:
+        super().reset()
+        self._lazy_rate = False
+        self._u_pp = None
 
     # ---- reporting --------------------------------------------------------------------
     def static_deflection(self) -> list[tuple[float, float, float]]:
