@@ -14,11 +14,18 @@ def register(sub) -> None:
                                    "complete their modelDescription and validate them.")
     p.add_argument("--out", type=Path, default=Path("fmus/build"), metavar="DIR",
                    help="output folder (default fmus/build/)")
+    p.add_argument("--prune-cache", action="store_true",
+                   help="also remove the cached FMUs of other source versions (the cache is "
+                        "$STRETCHER_FMI_CACHE or ~/.cache/stretcher-fmi; ~10 MB per version)")
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
-    from .fmu_build import build_in_subprocess, fmu_scripts, validate
+    from .fmu_build import build_in_subprocess, fmu_scripts, prune_cache, validate
+    if args.prune_cache:
+        removed = prune_cache()
+        print(f"removed {len(removed)} cached FMU folder(s) of other source versions"
+              + "".join(f"\n  {r}" for r in removed))
     names = list(fmu_scripts())
     build_in_subprocess(args.out, names)
     rows, bad = [], 0

@@ -65,6 +65,21 @@ def default_cache_dir() -> Path:
     return base / f"fmus-{sources_hash()}"
 
 
+def prune_cache(keep: Path | None = None) -> list[Path]:
+    """Remove the cached FMU folders (``fmus-<hash>``) of other source versions next to
+    `keep` (default: the current cache folder); return what was removed. Each version's
+    folder holds ~10 MB and is otherwise kept for ever."""
+    keep = Path(keep) if keep else default_cache_dir()
+    removed = []
+    if not keep.parent.is_dir():
+        return removed
+    for old in sorted(keep.parent.glob("fmus-*")):
+        if old.is_dir() and old.resolve() != keep.resolve():
+            shutil.rmtree(old, ignore_errors=True)
+            removed.append(old)
+    return removed
+
+
 def ensure_fmus(cache_dir: Path | None = None, names: list[str] | None = None) -> dict[str, Path]:
     """Return model identifier -> built FMU path, building what is missing."""
     cache_dir = Path(cache_dir) if cache_dir else default_cache_dir()

@@ -179,6 +179,8 @@ def run_job(job: dict) -> dict:
                 host.do_step(*arg)
             elif action == "get":
                 result["got"] = host.get_real(arg)
+            elif action == "terminate":
+                host.call("fmi2Terminate", host.fmu.terminate)
         except FmiFailure as exc:
             if result["status"] is None:
                 result.update(call=exc.call, status=exc.status, messages=exc.messages)

@@ -115,3 +115,16 @@ def test_exported_ssp_archive(tmp_path, fmu_paths):
     assert system.elements["Isolator"].source == "TwoStage"
     assert system.elements["Isolator"].parameters["static_load1"] == pytest.approx(115 * 9.81 / 4)
     assert system.stop_time == pytest.approx(2.0)
+
+
+def test_prune_cache_removes_only_other_fmu_versions(tmp_path):
+    from orchestrator.fmu_build import prune_cache
+    for name in ("fmus-0123456789abcdef", "fmus-fedcba9876543210", "unrelated"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "Road.fmu").write_bytes(b"x")
+    keep = tmp_path / "fmus-fedcba9876543210"
+    removed = prune_cache(keep)
+    assert removed == [tmp_path / "fmus-0123456789abcdef"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus-fedcba9876543210", "unrelated"]
+    assert (keep / "Road.fmu").exists()
+    assert prune_cache(tmp_path / "missing" / "fmus-x") == []

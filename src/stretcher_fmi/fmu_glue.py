@@ -52,6 +52,7 @@ class ComponentSlave(Fmi2Slave):
         self._set_last: tuple = (None, None)
         self._time = 0.0
         self._initialized = False
+        self._terminated = False
         self._setup_pending = False
         self._stale = True
         # outputs of the last step still to be formed from the extrapolated inputs (lazy step)
@@ -271,8 +272,9 @@ class ComponentSlave(Fmi2Slave):
     def do_step(self, current_time, step_size):
         """A failed step is logged and returned as fmi2Discard (do_step -> False) rather than
         raised: the instance stays usable and the master reports the logged message."""
-        if not self._initialized:
-            return self._discard("fmi2DoStep", "called before initialisation")
+        if not self._initialized or self._terminated:
+            return self._discard("fmi2DoStep", "called after fmi2Terminate" if self._terminated
+                                 else "called before initialisation")
         if not step_size > 0.0:
             return self._discard("fmi2DoStep", f"communication step must be positive, got {step_size!r}")
         u = self._u
@@ -313,6 +315,10 @@ class ComponentSlave(Fmi2Slave):
         self._step_pending = True
         return True
 
+    def terminate(self):
+        """fmi2Terminate: no further steps until fmi2Reset."""
+        self._terminated = True
+
     def _discard(self, call, message):
         self.log(f"{self.instance_name} ({type(self.model).__name__}) {call}: {message}", Fmi2Status.error)
         return False
@@ -320,6 +326,7 @@ class ComponentSlave(Fmi2Slave):
     def reset(self):
         """fmi2Reset: back to the state after instantiation (parameters keep their values)."""
         self._initialized = False
+        self._terminated = False
         self.model.reset()
         self._stale = True
         self._step_pending = False

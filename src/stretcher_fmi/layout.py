@@ -86,7 +86,7 @@ class LinearSteppingMixin:
         self._lin_fused = {}
         self._lin_abc = None
         self._lin_out = None
-        self._fast = None
+        self._fast = {}
 
     def _lin_matrix(self, h: float):
         cache = getattr(self, "_lin_cache", None)
@@ -170,9 +170,11 @@ class LinearSteppingMixin:
         """One communication step and its end outputs from ONE product (the fused step of
         the class docstring, plus any check rows); the step is committed. Returns the outputs,
         or None without committing when a check row is negative (the caller falls back)."""
-        e = self._fast
-        if e is None or e[0] != h:
-            e = self._fast = self._fast_entry(h)
+        e = self._fast.get(h)
+        if e is None:  # a few step sizes are kept: an importer's h may vary in its last bits
+            if len(self._fast) >= self._LIN_CACHE_SIZE:
+                self._fast.pop(next(iter(self._fast)))
+            e = self._fast[h] = self._fast_entry(h)
         prev = self._u_prev
         up = u if prev is None or not self.p["input_extrapolation"] else prev
         r = e[1](_frombuffer(e[4](*self.x, *u, *up, 1.0))).tolist()
