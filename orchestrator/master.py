@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from contextlib import suppress
 import tempfile
 from pathlib import Path
 
@@ -80,41 +81,29 @@ def _extract(fmu_path: Path) -> str:
     return _EXTRACTED[key]
 
 
-def _gil_held(slave, names):
-    """The FMU's per-step functions, called without releasing the GIL.
+def _raw_calls(slave):
+    """(fmi2DoStep, fmi2GetReal, fmi2SetReal, untyped) of the FMU's loaded library, called
+    without releasing the GIL.
 
     fmpy loads the library with ctypes.CDLL, whose calls release the GIL; a Python FMU
     (pythonfmu) takes it straight back to run its Python code, so every call pays a GIL hand
     over for nothing. The same functions of the same loaded library through ctypes.PyDLL
-    (same handle, same argument types) keep it. Falls back to fmpy's functions."""
+    (same handle) keep it. fmi2DoStep keeps fmpy's argument types; fmi2GetReal/fmi2SetReal
+    get none and are called with arguments that are already ctypes objects (component
+    pointer, value-reference array, size, value pointer): ctypes then converts nothing,
+    about 1 µs less per call than fmpy's POINTER argtypes (benchmarks/bench_cosim.py).
+    Falls back to fmpy's typed functions (untyped False)."""
     raw = slave._functions
     try:
         lib = ctypes.PyDLL(None, handle=slave.dll._handle)
-        out = []
-        for name in names:
-            f = getattr(lib, name)
-            f.argtypes, f.restype = raw[name].argtypes, raw[name].restype
-            out.append(f)
-        return tuple(out)
+        do_step = lib["fmi2DoStep"]  # fresh function objects: fmpy's stay as they are
+        do_step.argtypes, do_step.restype = raw["fmi2DoStep"].argtypes, raw["fmi2DoStep"].restype
+        get_real, set_real = lib["fmi2GetReal"], lib["fmi2SetReal"]
+        for f in (get_real, set_real):
+            f.argtypes, f.restype = None, ctypes.c_int
+        return do_step, get_real, set_real, True
     except (AttributeError, OSError, KeyError):  # pragma: no cover - unusual fmpy/library
-        return tuple(raw[name] for name in names)
-
-
-def _untyped(slave, names):
-    """fmi2GetReal/fmi2SetReal without argtypes, called with arguments that are already
-    ctypes objects (component pointer, value-reference array, size, value pointer): ctypes
-    then converts nothing, about 1 µs less per call than fmpy's POINTER argtypes (measured,
-    benchmarks/bench_cosim.py). None if the library cannot be reopened."""
-    try:
-        lib = ctypes.PyDLL(None, handle=slave.dll._handle)
-    except (AttributeError, OSError):  # pragma: no cover - unusual fmpy/library
-        return None
-    out = []
-    for name in names:
-        f = lib[name]  # a fresh function object: fmpy's typed one stays as it is
-        f.argtypes, f.restype = None, ctypes.c_int
-        out.append(f)
-    return tuple(out)
+        return raw["fmi2DoStep"], raw["fmi2GetReal"], raw["fmi2SetReal"], False
 
 
 # fmpy's logger proxy forwards every FMU's messages to the logger registered last, so one
@@ -152,25 +141,16 @@ class FmuInstance:
         self._callbacks.logger = _shared_logger(fmi2CallbackLoggerTYPE)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
+        with suppress(Exception):  # older fmpy without the proxy: the logger is called directly
             from fmpy.logging import addLoggerProxy
             addLoggerProxy(ctypes.byref(self._callbacks))
-        except Exception:  # pragma: no cover - older fmpy without the proxy
-            pass
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=_extract(self.path),
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=name)
         self._call("fmi2Instantiate", lambda: self.slave.instantiate(callbacks=self._callbacks, loggingOn=True))
         self._c = self.slave.component
-        self._do_step, self._get_real, self._set_real = _gil_held(
-            self.slave, ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal"))
-        untyped = _untyped(self.slave, ("fmi2GetReal", "fmi2SetReal"))
-        self._cv = ctypes.c_void_p(self._c)
-        if untyped is not None:
-            self._get_real, self._set_real = untyped
-            self._c_arg = self._cv
-        else:  # pragma: no cover
-            self._c_arg = self._c
+        self._do_step, self._get_real, self._set_real, untyped = _raw_calls(self.slave)
+        self._c_arg = ctypes.c_void_p(self._c) if untyped else self._c
         self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
         self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
         self.dependencies = {u.variable.name: {d.name for d in (u.dependencies or [])}
@@ -195,7 +175,7 @@ class FmuInstance:
         self.out_buf = np.zeros(len(self.out_names)) if out_buf is None else out_buf
         self._n_in, self._n_out = len(self.in_names), len(self.out_names)
         self._out_ptr = self.out_buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        # the argument tuples of the per-step calls, built once (see _untyped)
+        # the argument tuples of the per-step calls, built once (see _raw_calls)
         self._get_args = (self._c_arg, self.out_vr, ctypes.c_size_t(self._n_out), self._out_ptr)
         self.set_input_buffer(np.zeros(len(self.in_names)))
         self.sources_of: set[str] = set()
@@ -266,16 +246,13 @@ class FmuInstance:
         self._call("fmi2Reset", self.slave.reset)
 
     def free(self) -> None:
-        try:
+        """Best effort: a failed instance may refuse fmi2Terminate; it is freed anyway."""
+        with suppress(Exception):
             self.slave.terminate()
-        except Exception:
-            pass
-        try:
+        with suppress(Exception):
             # fmi2FreeInstance only: fmpy's freeInstance also dlclose()s the library, and
             # unloading pythonfmu's native library while the interpreter lives is unsafe.
             self.slave.fmi2FreeInstance(self.slave.component)
-        except Exception:
-            pass
 
     def _call(self, name, fn, t=None):
         from fmpy.fmi1 import FMICallException
@@ -355,7 +332,7 @@ class Jacobi:
     name = "jacobi"
 
     def prepare(self, m: "Master") -> None:
-        pass
+        """Nothing to flatten: Jacobi's step is four plain loops over the instances."""
 
     def step(self, m: "Master", t: float, h: float) -> None:
         for inst in m.instances:

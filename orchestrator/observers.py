@@ -19,9 +19,16 @@ from stretcher_fmi.errors import DivergenceError
 
 # ---- observers ----------------------------------------------------------------------------
 class Observer:
-    def start(self, master: "Master") -> None: ...
-    def sample(self, k: int, t: float, master: "Master") -> None: ...
-    def finish(self, master: "Master") -> None: ...
+    """Base observer: every hook does nothing unless overridden."""
+
+    def start(self, master: "Master") -> None:
+        """Once, after initialisation, before the first step."""
+
+    def sample(self, k: int, t: float, master: "Master") -> None:
+        """After step k (t = start + k·h)."""
+
+    def finish(self, master: "Master") -> None:
+        """Once, after the last step."""
 
 
 _POSITION = re.compile(r"^((mount|top|base)\d+_[xyz]|defl\d+_[xyz]|wheel_\w+_z|body_z|deck_z)$")

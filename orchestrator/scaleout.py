@@ -51,7 +51,7 @@ class SerialExecutor:
         return [fn(item, paths) for item in items]
 
     def close(self) -> None:
-        pass
+        """Nothing to release: this pool runs in the calling process."""
 
     def __enter__(self):
         return self

@@ -6,6 +6,7 @@ import math
 import sys
 import time
 import warnings
+from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -267,10 +268,9 @@ def design_warnings(system: System, params: dict[str, dict]) -> list[str]:
         return []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        try:
+        # only the warnings are wanted here: check_components reports the errors
+        with suppress(StretcherError):
             cls(**params["Isolator"]).check_parameters()
-        except StretcherError:
-            pass
     return list(dict.fromkeys(str(w.message) for w in caught
                               if issubclass(w.category, RuntimeWarning)))
 

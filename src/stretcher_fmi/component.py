@@ -17,6 +17,7 @@ more than the arithmetic (measured, DESIGN.md section 6).
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 from .errors import ParameterError
@@ -83,7 +84,7 @@ SUBSTEPS = Param("substeps", 1, "", 1, 1000,
                  "internal integration sub-steps per communication step", "integer")
 
 
-class Component:
+class Component(ABC):
     """Base class. Subclasses set the declarations and implement the physics."""
 
     NAME = "Component"
@@ -148,6 +149,8 @@ class Component:
         """Put the states at the start (static equilibrium)."""
         self.x = [0.0] * len(self.STATES)
         self._u_prev = None
+        self._u_pp = None
+        self._lazy_rate = False
 
     def initialize(self, t0: float, u: list[float]) -> None:
         """Called once with the inputs at the start time, after parameters are final."""
@@ -156,8 +159,9 @@ class Component:
     def derivatives(self, t: float, x: list[float], u: list[float]) -> list[float]:
         return []
 
+    @abstractmethod
     def output_map(self, t: float, x: list[float], u: list[float]) -> list[float]:
-        raise NotImplementedError  # pragma: no cover - every component overrides it
+        """The outputs (in OUTPUTS order) at time t for states x and inputs u."""
 
     # ---- stepping (used by the FMU glue) ------------------------------------------------
     def input_rates(self, h: float, u: list[float]) -> list[float]:
@@ -198,9 +202,24 @@ class Component:
         self._u_prev = list(u)
         self._u_last_rate = r
         self._h_last = h
+        self._lazy_rate = False
+
+    def _commit_lazy(self, u: list[float], h: float) -> None:
+        """Input bookkeeping of a step that formed no slopes (an exact linear step, a
+        stateless one): the inputs before u are kept, and ``extrapolated_inputs`` forms
+        u + (u − u_prev) only if it is asked for."""
+        self._u_pp = self._u_prev
+        self._u_prev = list(u)
+        self._h_last = h
+        self._lazy_rate = True
 
     def extrapolated_inputs(self, u: list[float]) -> list[float]:
         """The inputs as the step just taken saw them at its end (u + r·h)."""
+        if self._lazy_rate:
+            prev = self._u_pp
+            if prev is None or not self.p["input_extrapolation"]:
+                return u
+            return [a + (a - b) for a, b in zip(u, prev)]
         r = getattr(self, "_u_last_rate", None)
         if r is None:
             return u

@@ -17,6 +17,7 @@ class by that exact ``class X(Fmi2Slave):`` line, so the script must keep that f
 """
 from __future__ import annotations
 
+from contextlib import suppress
 from math import isfinite
 from operator import itemgetter
 
@@ -25,7 +26,7 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from .errors import SimulationError
 
-# inputs (m, m/s, N) within this bound cannot overflow an output map: lazy steps allowed
+# isolator inputs (m, m/s) within this bound cannot overflow its output map: lazy steps
 _SANE = 1e3
 _KINDS = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
 
@@ -240,12 +241,10 @@ class ComponentSlave(Fmi2Slave):
             # parameters changed in initialisation mode: outputs read before
             # fmi2ExitInitializationMode (the master's start-value propagation) must reflect
             # them. An incomplete parameter set may not set up yet; exit reports it.
-            try:
+            with suppress(Exception):
                 self.model.setup()
                 self.model.reset()
                 self._setup_pending = False
-            except Exception:
-                pass
         if self._step_pending:  # a lazy step's outputs: as step_outputs would have given them
             self._y = self.model.outputs(self._time, self.model.extrapolated_inputs(self._u))
             self._step_pending = False
@@ -335,13 +334,10 @@ class ComponentSlave(Fmi2Slave):
     _MEMORY = ("_u_prev", "_u_last_rate", "_h_last", "_u_pp", "_lazy_rate")
 
     def _get_fmu_state(self):
-        if self._stale:  # the saved outputs must be those of the saved inputs and states
-            try:
-                self._refresh_outputs()
-            except Exception:  # an output map that fails now fails again after restore
-                pass
         m = self.model
+        # outputs not yet formed (new inputs, a lazy step) are formed after a restore
         state = {"r": list(self._r), "u": list(self._u), "y": list(self._y),
+                 "stale": self._stale, "step_pending": self._step_pending,
                  "time": self._time, "init": self._initialized,
                  "x": list(m.x), "p": dict(m.p)}
         for name in self._MEMORY:
@@ -371,8 +367,8 @@ class ComponentSlave(Fmi2Slave):
             m._set_reference(state["_u_ref"])
         if "extra" in state:
             m.set_extra_state(state["extra"])
-        self._stale = False
-        self._step_pending = False
+        self._stale = state.get("stale", False)
+        self._step_pending = state.get("step_pending", False)
 
     def _fail(self, call, exc):
         msg = f"{self.instance_name} ({type(self.model).__name__}) {call}: {exc}"
@@ -413,8 +409,8 @@ def _own_copies(owner, names):
 
     CPython 3.11+ specialises bytecode in place, per code object, for the types it meets: one
     glue function shared by four FMU classes (and their four model classes) keeps falling
-    back to the generic path. A copy per class stays monomorphic (measured ~1.5x faster per
-    FMI call in the full chain, benchmarks/bench_cosim.py)."""
+    back to the generic path. A copy per class stays monomorphic (measured: the default
+    60 s co-simulation 6 % faster, benchmarks/bench_cosim.py)."""
     import types
     out = {}
     for name in names:

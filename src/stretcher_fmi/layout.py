@@ -72,18 +72,18 @@ class LinearSteppingMixin:
     fixed at 1). Passing u_prev = u holds the inputs constant. Matrices are built lazily per
     step size and cached (a master may use a few sizes, e.g. a shorter last step).
 
-    Fused step (``_fused_step``, for ``Component.step_outputs``): with an affine output map
-    y = C x + D u + d, the outputs at the end of the step with the inputs extrapolated to
-    2u − u_prev are y⁺ = C x⁺ + D (2u − u_prev) + d, also linear in [x; u; u_prev; 1], so
-    the state and the outputs come from ONE product with the stacked matrix
-    [[W], [C·W + (0, 2D, −D, d)]] (one numpy round trip per step instead of two).
+    Fused step (``_fast_step_outputs``, for ``Component.step_outputs``): with an affine
+    output map y = C x + D u + d, the outputs at the end of the step with the inputs
+    extrapolated to 2u − u_prev are y⁺ = C x⁺ + D (2u − u_prev) + d, also linear in
+    [x; u; u_prev; 1], so the state, the outputs and any check rows (``_check_rows``) come
+    from ONE product with the stacked matrix [[W], [C·W + (0, 2D, −D, d)], [K]]. A step the
+    check rows refuse, or of a non-positive size, is taken by Component.do_step.
     """
 
     _LIN_CACHE_SIZE = 8
 
     def _lin_invalidate(self) -> None:
         self._lin_cache = {}
-        self._lin_fused = {}
         self._lin_abc = None
         self._lin_out = None
         self._fast = {}
@@ -106,10 +106,6 @@ class LinearSteppingMixin:
             cache[h] = W
         return W
 
-    def _linear_step(self, h: float, x, u, u_prev) -> list:
-        """x(t+h) as plain floats, inputs linear from u (at t) with slope (u − u_prev)/h."""
-        return self._lin_matrix(h).dot(np.array([*x, *u, *u_prev, 1.0])).tolist()
-
     def _linear_outputs(self, x, u) -> list:
         """The output map through its cached matrix [C D d] (valid while it is affine)."""
         return self._lin_out_matrix().dot(np.array([*x, *u, 1.0])).tolist()
@@ -122,23 +118,6 @@ class LinearSteppingMixin:
                                               len(self.INPUTS), stack=True)
         return Wo
 
-    def _fused_step(self, h: float, x, u, u_prev, Wo) -> tuple[list, list]:
-        """(x(t+h), outputs at t+h) as plain floats from one product (class docstring); Wo is
-        the affine output map [C D d] over [x; u; 1]."""
-        W = self._lin_matrix(h)
-        entry = self._lin_fused.get(h)
-        if entry is None or entry[0] is not Wo:
-            n, m = len(x), len(u)
-            C, D, d = Wo[:, :n], Wo[:, n:n + m], Wo[:, -1]
-            Y = C @ W
-            Y[:, n:n + m] += 2.0 * D
-            Y[:, n + m:n + 2 * m] -= D
-            Y[:, -1] += d
-            entry = self._lin_fused[h] = (Wo, np.vstack([W, Y]), n)
-        r = entry[1].dot(np.array([*x, *u, *u_prev, 1.0])).tolist()
-        n = entry[2]
-        return r[:n], r[n:]
-
     # ---- the per-step path: one cached matrix, one product --------------------------------
     def _fused_out_matrix(self):
         """[C D d] of the outputs at the end of a fused step (override where it is cached)."""
@@ -150,7 +129,8 @@ class LinearSteppingMixin:
         return None
 
     def _fast_entry(self, h: float):
-        """(h, [W; Y; K], n, n + ny): state, outputs at t + h and check rows stacked."""
+        """(h, dot, n, n + ny, pack): ``dot`` of the stacked [W; Y; K] (state, outputs at
+        t + h, check rows) and ``pack`` of [x; u; u_prev; 1] into the vector it takes."""
         W = self._lin_matrix(h)
         Wo = self._fused_out_matrix()
         n = len(self.STATES)
@@ -182,20 +162,8 @@ class LinearSteppingMixin:
         if len(r) > ny and min(r[ny:]) < 0.0:
             return None
         self.x = r[:n]
-        self._u_pp = prev
-        self._u_prev = list(u)
-        self._h_last = h
-        self._lazy_rate = True
+        self._commit_lazy(u, h)
         return r[n:ny]
-
-    def _lin_commit(self, x1, u, prev, h) -> None:
-        """Bookkeeping of an accepted linear step (as Vehicle/Occupant.do_step keep it)."""
-        self.x = x1
-        self._u_pp = prev
-        self._u_prev = list(u)
-        self._h_last = h
-        self._lazy_rate = True
-
 
 def probe_affine(f, n, m, stack=False):
     """(A, B, b) of an affine f(x, u) -> list, exact column by column (f(e_j) − f(0)).

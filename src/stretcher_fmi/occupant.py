@@ -264,36 +264,18 @@ class Occupant(LinearSteppingMixin, Component):
     # ---- stepping -----------------------------------------------------------------------
     def do_step(self, t, h, u):
         """Exact step of the linear model for inputs linear over the step."""
-        prev = self._u_prev
-        up = u if prev is None or not self.p["input_extrapolation"] or h <= 0.0 else prev
-        self.x = self._linear_step(h, self.x, u, up)
-        self._u_pp = prev
-        self._u_prev = list(u)
-        self._h_last = h
-        self._lazy_rate = True
+        self.step_outputs(t, h, u)
 
     def step_outputs(self, t, h, u):
         """do_step + outputs at t + h (Component.step_outputs) as one matrix product
-        (LinearSteppingMixin._fused_step)."""
+        (LinearSteppingMixin._fast_step_outputs)."""
         if h <= 0.0:
-            return super().step_outputs(t, h, u)
+            Component.do_step(self, t, h, u)
+            return self.outputs(t + h, self.extrapolated_inputs(u))
         return self._fast_step_outputs(h, u)
 
     def _fused_out_matrix(self):
         return self._out
-
-    def extrapolated_inputs(self, u):
-        """As Component.extrapolated_inputs (u + r·h with r from the last step)."""
-        prev = getattr(self, "_u_pp", None)
-        if not getattr(self, "_lazy_rate", False) or prev is None \
-                or not self.p["input_extrapolation"]:
-            return u
-        return [a + (a - b) for a, b in zip(u, prev)]
-
-    def reset(self) -> None:
-        super().reset()
-        self._lazy_rate = False
-        self._u_pp = None
 
     def output_map(self, t, x, u):
         return self._out.dot(np.array([*x, *u, 1.0])).tolist()

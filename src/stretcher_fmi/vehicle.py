@@ -161,11 +161,6 @@ class Vehicle(LinearSteppingMixin, Component):
             tuple(c for i in range(N) for c in (rz, 0.0, -self._rx[i])))
         self._set_reference(getattr(self, "_u_ref", [0.0] * len(_FORCES)))
 
-    def reset(self) -> None:
-        super().reset()
-        self._lazy_rate = False
-        self._u_pp = None
-
     # ---- model ----------------------------------------------------------------------
     # The equations work on the reduced input w = [z_r1..4, ż_r1..4, Qz, Qroll, Qpitch]: the
     # 12 mount forces only ever enter through three generalised-force deviations (r × ΔF).
@@ -275,50 +270,26 @@ class Vehicle(LinearSteppingMixin, Component):
             self.x = [float(v) for v in q] + [0.0] * 7
 
     # ---- stepping -------------------------------------------------------------------
-    def _tyres_hold(self, x0, x1, u, up):
-        """True if every tyre is in compression at both ends of a linear step.
-
-        Start: states x0, inputs u. End: states x1, road extrapolated to 2u − u_prev.
-        """
-        kt, ct, t0 = self.p["tyre_k"], self.p["tyre_c"], self._tyre0
-        for j in range(4):
-            if t0[j] + kt * (u[j] - x0[3 + j]) + ct * (u[4 + j] - x0[10 + j]) < 0.0:
-                return False
-            if (t0[j] + kt * (2.0 * u[j] - up[j] - x1[3 + j])
-                    + ct * (2.0 * u[4 + j] - up[4 + j] - x1[10 + j])) < 0.0:
-                return False
-        return True
-
     def do_step(self, t, h, u):
-        """Exact linear step when possible, else RK4 on the nonlinear model."""
-        self._lazy_rate = False
-        if self._asym:
-            return Component.do_step(self, t, h, u)
-        prev = self._u_prev
-        up = u if prev is None or not self.p["input_extrapolation"] or h <= 0.0 else prev
-        x0 = self.x
-        x1 = self._linear_step(h, x0, u, up)
-        if self._lift and not self._tyres_hold(x0, x1, u, up):
-            return Component.do_step(self, t, h, u)  # a tyre lifts off: nonlinear step
-        self.x = x1
-        self._u_pp = prev
-        self._u_prev = list(u)
-        self._h_last = h
-        self._lazy_rate = True
+        """Exact linear step (LinearSteppingMixin) when possible, else RK4 on the nonlinear
+        model (asymmetric dampers, or a tyre leaving the road during the step)."""
+        if self._asym or h <= 0.0 or self._fast_step_outputs(h, u) is None:
+            Component.do_step(self, t, h, u)
 
     def step_outputs(self, t, h, u):
         """do_step + outputs at t + h (Component.step_outputs) as one matrix product when
-        the step is linear (LinearSteppingMixin._fused_step); otherwise the two calls."""
-        if self._asym or h <= 0.0:
-            return super().step_outputs(t, h, u)
-        y = self._fast_step_outputs(h, u)
-        if y is None:  # a tyre lifts off (a tyre-load row < 0): nonlinear step
-            return super().step_outputs(t, h, u)
-        return y
+        the step is linear; otherwise the nonlinear step and the output map."""
+        if not (self._asym or h <= 0.0):
+            y = self._fast_step_outputs(h, u)
+            if y is not None:
+                return y
+        Component.do_step(self, t, h, u)  # a tyre-load row < 0: a tyre lifts off
+        return self.outputs(t + h, self.extrapolated_inputs(u))
 
     def _check_rows(self, W):
-        """With lift-off on: the 8 tyre loads of ``_tyres_hold`` (start of the step, and its
-        end with the road extrapolated to 2u − u_prev) as rows over [x; u; u_prev; 1]."""
+        """With lift-off on: the 8 tyre loads t0 + kt·(z_road − z_wheel) + ct·(ż_road − ż_wheel)
+        at the start of the step and at its end (road extrapolated to 2u − u_prev), as rows
+        over [x; u; u_prev; 1]; one < 0 means a tyre leaves the road during the step."""
         if not self._lift:
             return None
         n, m = len(self.STATES), len(self.INPUTS)
@@ -333,15 +304,6 @@ class Vehicle(LinearSteppingMixin, Component):
             E[j, n + m + j], E[j, n + m + 4 + j] = -kt, -ct
             E[j] -= kt * W[3 + j] + ct * W[10 + j]
         return np.vstack([S, E])
-
-    def extrapolated_inputs(self, u):
-        """As Component.extrapolated_inputs; the rates of a linear step are formed here."""
-        if not getattr(self, "_lazy_rate", False):
-            return super().extrapolated_inputs(u)
-        prev = self._u_pp
-        if prev is None or not self.p["input_extrapolation"]:
-            return u
-        return [a + (a - b) for a, b in zip(u, prev)]
 
     def output_map(self, t, x, u):
         if self._asym:

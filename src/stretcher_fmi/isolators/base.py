@@ -170,9 +170,11 @@ def backbone(D, ka, kb, ids, p, ip):
 class IsolatorBase(Component):
     """Four mounts between floor and deck; the variants define the local z law.
 
-    A variant implements ``_z_setup()``, ``_z_static(j, tz) -> (D_s, D_u)`` (static local z
-    extension carrying the local z force tz, and the free reference from which the reported
-    deflection counts) and ``_fz(j, m, lz, wz, x, u)`` (local z force minus its static value).
+    A variant implements ``_z_setup()`` (its local-z constants from self.p),
+    ``_z_static(j, tz) -> (D_s, D_u)`` (static local z extension carrying the local z force
+    tz, and the free reference from which the reported deflection counts) and, unless it
+    replaces ``output_map``, ``_fz(j, m, lz, wz, x, u)`` (local z force minus its static
+    value).
     Local x and y are wire rope springs: ``backbone`` with kx/ky and the softening parameters,
     plus viscous cx/cy.
     """
@@ -247,16 +249,7 @@ class IsolatorBase(Component):
         """True when the states must be integrated (overridden by stateful variants)."""
         return bool(self.STATES)
 
-    # ---- hooks for the variants ----------------------------------------------------------
-    def _z_setup(self) -> None:
-        pass
-
-    def _z_static(self, j: int, tz: float) -> tuple[float, float]:
-        raise NotImplementedError  # pragma: no cover
-
-    def _fz(self, j, m, lz, wz, x, u) -> float:
-        raise NotImplementedError  # pragma: no cover
-
+    # ---- for the variants (their hooks: class docstring) ---------------------------------
     def _problem(self, name: str, message: str) -> None:
         self._problems.append((name, message))
 
@@ -341,31 +334,11 @@ class IsolatorBase(Component):
         """RK4 of the base class when there are live states; otherwise only the bookkeeping
         (input slopes for extrapolation, last inputs)."""
         if self._active_x:
-            self._lazy_rate = False
             super().do_step(t, h, u)
             return
         # the slopes are formed only if the extrapolated inputs are asked for (a
-        # Gauss-Seidel master sets new inputs first); the input lists are never mutated
-        self._u_pp = self._u_prev
-        self._u_prev = u
-        self._h_last = h
-        self._lazy_rate = True
-
-    def extrapolated_inputs(self, u):
-        """As Component.extrapolated_inputs, with the slopes of a stateless step formed here
-        by the same arithmetic as Component.input_rates ((u − u_prev)·(1/h), then u + r·h)."""
-        if not getattr(self, "_lazy_rate", False):
-            return super().extrapolated_inputs(u)
-        prev, h = self._u_pp, self._h_last
-        if prev is None or not self.p["input_extrapolation"] or h <= 0.0:
-            return u
-        inv = 1.0 / h
-        return [a + (a - b) * inv * h for a, b in zip(u, prev)]
-
-    def reset(self) -> None:
-        super().reset()
-        self._lazy_rate = False
-        self._u_pp = None
+        # Gauss-Seidel master sets new inputs first)
+        self._commit_lazy(u, h)
 
     # ---- reporting --------------------------------------------------------------------
     def static_deflection(self) -> list[tuple[float, float, float]]:
