@@ -250,6 +250,15 @@ def _static_loads(system, params, user):
     loads = static_mount_loads(dx, dy, total, cg_dx, cg_dy, occ.get("g", 9.81))
     # a CG exactly on a support-triangle edge leaves one mount unloaded: 0, not -1e-14 N
     loads = [0.0 if abs(v) < 1e-9 * total * occ.get("g", 9.81) else v for v in loads]
+    pulling = [(i, v) for i, v in zip(active, loads)
+               if v < 0.0 and f"static_load{i}" not in user.get("Isolator", {})]
+    if pulling:
+        i, v = pulling[0]
+        raise InputError(
+            f"the centre of gravity of deck + patient (x = {cg_dx:+.3f} m, y = {cg_dy:+.3f} m "
+            f"from the stretcher centre) lies outside the support of mounts "
+            f"{', '.join(map(str, active))}: mount {i} would have to pull {-v:.0f} N; move "
+            f"Occupant.patient_dx/patient_dy or the mounts (Isolator.mount<i>_dx/dy, _active)")
     for i in range(1, ports.N_MOUNTS + 1):
         key = f"static_load{i}"
         if key in user.get("Isolator", {}):

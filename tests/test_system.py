@@ -128,3 +128,18 @@ def test_prune_cache_removes_only_other_fmu_versions(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus-fedcba9876543210", "unrelated"]
     assert (keep / "Road.fmu").exists()
     assert prune_cache(tmp_path / "missing" / "fmus-x") == []
+
+
+def test_centre_of_gravity_outside_the_support_is_named():
+    """Mount 1 off: mounts 2, 3, 4 support the deck, and the edge 2-3 runs through the
+    stretcher centre (y = -0.2895 x). A patient forward of it (+x, y = 0) puts the CG outside
+    that triangle, so mount 4 (opposite the edge) would have to pull; behind it, inside."""
+    from orchestrator.scenario import prepare
+    off = {"Isolator.mount1_active": 0}
+    with pytest.raises(InputError, match=r"outside the support of mounts 2, 3, 4: mount 4 "
+                                         r"would have to pull"):
+        prepare(Scenario(duration=1.0, overrides=dict(off, **{"Occupant.patient_dx": 0.1})))
+    _, params = prepare(Scenario(duration=1.0, overrides=dict(off, **{"Occupant.patient_dx": -0.1})))
+    loads = [params["Isolator"][f"static_load{i}"] for i in range(1, 5)]
+    assert loads[0] == 0.0 and min(loads[1:]) > 0.0
+    assert sum(loads) == pytest.approx((40.0 + 75.0) * 9.81, rel=1e-12)
