@@ -196,28 +196,38 @@ def test_deck_heave_closed_forms():
         math.sqrt(4 * 2737.0 / 140.0) / (2 * math.pi), rel=1e-6)
 
 
-def test_fmu_step_resolves_the_fastest_coupled_mode(fmu_paths):
+def test_fmu_step_resolves_the_fastest_coupled_mode(fmu_paths, monkeypatch):
     """Segment patient: the deck pitches alone on stiff dampers, a real pole near
-    c·Σdx²/I_yy (cz 4000 N s/m per mount at ±0.95 m, I_yy 12 kg m²: 1203 1/s). At 1 ms
-    (|λ|h ≈ 1.2) the Gauss–Seidel coupling diverges; the studies' FMU step halves it."""
+    c·Σdx²/I_yy (cz 4000 N s/m per mount at ±0.95 m, I_yy 12 kg m²: 1203 1/s). Coupled
+    explicitly (Occupant.coupling_c{i} = 0) the Gauss–Seidel step diverges at 1 ms: the
+    run refuses that step before it starts, the FMUs do diverge without the refusal, and
+    the studies' FMU step halves it. With the damping taken implicitly (the runner's
+    default) 1 ms holds."""
+    from orchestrator.cosim import coupling_check
     from orchestrator.cosim.scenario import Scenario, prepare, run
     from orchestrator.studies.design_eval import fmu_step
     from orchestrator.studies.screen import LinearChain, stable_step
-    from stretcher_fmi.errors import DivergenceError
-    sc = Scenario(isolator="TwoStage", duration=1.5, overrides={"Isolator.cz": 4000.0})
-    _, params = prepare(sc)
+    from stretcher_fmi.errors import DivergenceError, InputError
+    explicit = {"Isolator.cz": 4000.0, **{f"Occupant.coupling_c{i}": 0.0 for i in range(1, 5)}}
+    sc = Scenario(isolator="TwoStage", duration=1.5, overrides=explicit)
+    _, params = prepare(sc, check_step=False)
     rate = float(np.abs(LinearChain(params, "TwoStage").eigenvalues()).max())
     assert rate == pytest.approx(4 * 4000.0 * 0.95 ** 2 / 12.0, rel=0.02)
     assert stable_step(params, "TwoStage", 1e-3) == pytest.approx(5e-4)
     notes = []
     assert fmu_step(sc, notes) == pytest.approx(5e-4) and "0.5 ms" in notes[0]
+    with pytest.raises(InputError, match="cannot be stable"):
+        prepare(sc)
+    monkeypatch.setattr(coupling_check, "check_step", lambda *a, **k: None)
     with pytest.raises(DivergenceError):
         run(sc, fmu_paths=fmu_paths)
     sc.step = 5e-4
     assert np.isfinite(run(sc, fmu_paths=fmu_paths).summary["deck"]["aw_z"])
-    # the Damped default (783 1/s) keeps the 1 ms step
-    _, params = prepare(Scenario(isolator="Damped", duration=1.0))
-    assert stable_step(params, "Damped", 1e-3) == 1e-3
+    monkeypatch.undo()
+    implicit = Scenario(isolator="TwoStage", duration=1.5, overrides={"Isolator.cz": 4000.0})
+    _, params = prepare(implicit)
+    assert stable_step(params, "TwoStage", 1e-3) == 1e-3
+    assert np.isfinite(run(implicit, fmu_paths=fmu_paths).summary["deck"]["aw_z"])
 
 
 def test_linear_screen_refuses_skyhook():

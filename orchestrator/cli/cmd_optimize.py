@@ -101,7 +101,8 @@ def config_from_args(args):
         speed_kmh=args.speed)
     spec = config.spec()
     for road in spec.roads + (("bump",) if spec.bump else ()):  # input errors before any run
-        _, params = prepare(spec.scenario(road, {}))
+        # the FMU step of each design is chosen by the study (design_eval.fmu_step)
+        _, params = prepare(spec.scenario(road, {}), check_step=False)
         if road in spec.roads:
             _check_past_fade_in(road, params["Road"], spec.duration)
     if args.screen == "linear":

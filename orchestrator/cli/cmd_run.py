@@ -43,6 +43,17 @@ def efficiency_text(s: dict) -> str:
     return f"{eff:.1f} % ({'meets' if s['isolation_target_met'] else 'misses'} the 30 % target)"
 
 
+def coupling_text(s: dict) -> str:
+    """The coupling error estimate in one line, or n/a with the reason."""
+    est = s.get("coupling_error_pct")
+    if est is None:
+        return f"coupling error estimate: n/a ({s.get('coupling_error_note', 'not estimated')})"
+    other = s.get("coupling_error", {})
+    beside = ", ".join(f"{k} {other[k]:+.2f} %" for k in ("pelvis", "floor") if k in other)
+    return f"coupling error estimate (step {s['step_s']:g} s): deck a_w,z {est:+.2f} %" + \
+        (f" ({beside})" if beside else "")
+
+
 def print_summary(s: dict, out: Path | None, stream=sys.stdout) -> None:
     print(f"{s['isolator']} on {s['road']} at {s['speed_kmh']:g} km/h, {s['duration_s']:g} s, "
           f"step {s['step_s']:g} s ({s['algorithm']})" + ("  [PARTIAL]" if s.get("partial") else ""), file=stream)
@@ -50,6 +61,7 @@ def print_summary(s: dict, out: Path | None, stream=sys.stdout) -> None:
     print(f"isolation efficiency (deck vs floor, vertical): {efficiency_text(s)}", file=stream)
     print(f"static deflection {s['static_deflection_mm']:.1f} mm, max stroke {s['max_stroke_mm']:.1f} mm, "
           f"limiter contacts {s['limiter_contacts']}", file=stream)
+    print(coupling_text(s), file=stream)
     print(f"wall time {s['wall_time_s']:.2f} s, real-time factor {s['realtime_factor']:.1f}", file=stream)
     if out is not None:
         print(f"results in {out}/", file=stream)

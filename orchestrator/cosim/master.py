@@ -352,18 +352,22 @@ def exchange(plan: list[tuple], t: float) -> None:
 class GaussSeidel:
     """Sources (state outputs) set their inputs and step; then every FMU steps; sources give
     their outputs at t + h; direct-feedthrough FMUs then take their inputs at t + h and give
-    their outputs. ``prepare`` flattens that order into tuples of raw calls and prebuilt
+    their outputs; last, sources with observed outputs that depend on their inputs (the
+    bodies' accelerations on the isolator forces) take their inputs at t + h once more, so
+    what the observers record at t + h is consistent with the inputs at t + h (formed with
+    the extrapolated inputs instead, the deck a_w,z reads (ωh)² high: +2.9 % at 5 ms). ``prepare`` flattens that order into tuples of raw calls and prebuilt
     ctypes arguments, so a step runs no per-instance Python method (issue 7)."""
 
     name = "gauss-seidel"
 
     def prepare(self, m: "Master") -> None:
+        # a refreshed source already holds the inputs of t (set at the end of the last step)
         self._pre = [(inst, _pull_of(inst), inst._set_real, inst._set_args)
-                     for inst in m.sources if inst._n_in]
+                     for inst in m.sources if inst._n_in and inst not in m.refreshed]
         self._steps = [(inst, inst._do_step, inst._c) for inst in m.instances]
         self._post = [(inst, inst._get_real, inst._get_args)
                       for inst in m.sources if inst._n_out]
-        self._feed = exchange_plan(m.feedthrough)
+        self._feed = exchange_plan(m.feedthrough + m.refreshed)
 
     def step(self, m: "Master", t: float, h: float) -> None:
         t1 = t + h
@@ -526,6 +530,11 @@ class Master:
                 done.add(i.name)
                 pending.remove(i)
         self.feedthrough = ordered
+        # sources whose observed, unconnected outputs depend on connected inputs
+        connected = {(c.start_element, c.start_connector) for c in self.system.connections}
+        self.refreshed = [i for i in self.sources if i.in_names and any(
+            i.dependencies.get(o, set()) & set(i.in_names)
+            for o in i.out_names if (i.name, o) not in connected)]
 
     def initialize(self, start: float, stop: float, h: float, parameters: dict[str, dict]) -> None:
         if not (h > 0 and math.isfinite(h)):
@@ -543,7 +552,7 @@ class Master:
             inst.exit_initialization()
         for inst in self.sources:
             inst.get_outputs(start)
-        exchange(exchange_plan(self.feedthrough), start)
+        exchange(exchange_plan(self.feedthrough + self.refreshed), start)
         self.algorithm.prepare(self)
 
     def run(self, observers: list[Observer] = (), progress=None) -> None:

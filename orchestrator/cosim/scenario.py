@@ -43,9 +43,6 @@ class Scenario:
                 raise InputError(f"--{name} must be a positive number of seconds, got {value}")
         if self.speed_kmh is not None and not (math.isfinite(self.speed_kmh) and 1 <= self.speed_kmh <= 250):
             raise InputError(f"--speed must be in [1, 250] km/h, got {self.speed_kmh:g}")
-        if self.step > 0.02:
-            raise InputError(f"--step {self.step:g} s is too large for stability of the wheel-hop "
-                             f"and limiter dynamics; use at most 0.02 s (default {DEFAULT_STEP:g})")
         if self.duration / self.step > 5e7:
             raise InputError(f"--duration {self.duration:g} s at --step {self.step:g} s is more "
                              f"than 5e7 steps")
@@ -155,7 +152,27 @@ def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     _share_layout(system, params, user, foreign)
     if "Isolator" in params and "Occupant" in params:
         _static_loads(system, params, user, foreign)
+        _coupling_tangents(system, params, user)
     return params
+
+
+def _coupling_tangents(system, params, user) -> None:
+    """The Occupant takes the deck's share of each mount's vertical damping force implicitly
+    within a step (stretcher_fmi.implicit_coupling) on the tangent of our isolator at rest
+    (SemiActive: the deck moving, as its deck heave is read); a user's isolator FMU, or
+    values the user set, are left as they are (0: explicit coupling)."""
+    from stretcher_fmi.linear_chain import vertical_tangents
+    occ_cls = physics_class(system.elements["Occupant"].source)
+    iso_source = system.elements["Isolator"].source
+    if occ_cls is None or physics_class(iso_source) is None or \
+            "coupling_c1" not in {s.name for s in occ_cls.parameter_specs()}:
+        return
+    mine = user.get("Occupant", {})
+    if any(k.startswith("coupling_") for k in mine):
+        return
+    _, c = vertical_tangents(iso_source, params["Isolator"], moving=True)
+    for i in range(ports.N_MOUNTS):
+        params["Occupant"][f"coupling_c{i + 1}"] = max(0.0, c[i])
 
 
 def _check_foreign(inst: str, path: Path, name: str, value):
@@ -409,12 +426,18 @@ class RunResult:
         return self.data[:, self.columns.index(label)]
 
 
-def prepare(scenario: Scenario) -> tuple[System, dict]:
-    """Check the scenario and derive every parameter: all input errors surface here."""
+def prepare(scenario: Scenario, check_step: bool = True) -> tuple[System, dict]:
+    """Check the scenario and derive every parameter: all input errors surface here, the
+    coupling step refused where the chain's model says it cannot be stable
+    (coupling_check.check_step; ``check_step=False`` for a caller that only wants the
+    parameters, e.g. to choose a step)."""
+    from .coupling_check import check_step as check_coupling_step
     scenario.check()
     system = load_system(scenario)
     params = parameters_for(system, scenario)
     check_components(system, params)
+    if check_step:
+        check_coupling_step(system, params, scenario.step, scenario.algorithm)
     return system, params
 
 
@@ -431,6 +454,7 @@ def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master
 
 
 def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResult:
+    from .coupling_check import RoadSamples
     from .fmu_build import ensure_fmus
     from .master import DivergenceGuard, Master, Recorder
 
@@ -463,20 +487,59 @@ def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResu
         _warn_once(rest)
         notes = notes + rest
         recorder = Recorder(signals, scenario.record_interval)
+        road = RoadSamples()
         partial = False
         try:
-            master.run([recorder, DivergenceGuard(), interrupt] + observers, progress=progress)
+            master.run([recorder, DivergenceGuard(), road, interrupt] + observers, progress=progress)
         except KeyboardInterrupt:
             partial = True
         wall = time.perf_counter() - t_wall
         data = recorder.data()
         result = RunResult(scenario, recorder.columns, data, wall, {}, partial, params)
         result.summary = summarize(result)
+        coupling = coupling_summary(system, params, scenario, road,
+                                    result.summary.get("limiter_contacts", 0))
+        warning = coupling.pop("coupling_warning", None)
+        result.summary.update(coupling)
+        if warning:
+            _warn_once([warning])
+            notes = notes + [warning]
         result.summary["warnings"] = notes
         return result
     finally:
         if own:
             master.free()
+
+
+def coupling_summary(system, params: dict, scenario: Scenario, road, contacts: int = 0) -> dict:
+    """``coupling_error_pct`` (deck a_w,z, %), the pelvis and floor beside it, how long the
+    estimate took, and a warning above coupling_check.ERROR_WARN_PCT naming a step that
+    meets it; None with ``coupling_error_note`` where there is no model of the chain."""
+    from .coupling_check import ERROR_WARN_PCT, estimate, linear_chain, step_for
+    t0 = time.perf_counter()
+    chain, why = linear_chain(system, params, scenario.algorithm)
+    if chain is None or not road.ok or road.count < 64:
+        return {"coupling_error_pct": None,
+                "coupling_error_note": why or "too few road samples to estimate from"}
+    R = road.R[:road.count]
+    est = estimate(chain, R, scenario.step, scenario.algorithm)
+    out = {"coupling_error_pct": est["deck"],
+           "coupling_error": {k: v for k, v in est.items()},
+           "coupling_error_note": "estimate of the chain linearised at rest "
+                                  "(stretcher_fmi.coupling_error)"}
+    if abs(est["deck"]) > ERROR_WARN_PCT:
+        better = step_for(chain, R, scenario.step, scenario.algorithm)
+        hint = (f"step {better:g} s keeps it within {ERROR_WARN_PCT:g} %" if better else
+                f"no step down to {scenario.step / 20:g} s keeps it within {ERROR_WARN_PCT:g} %")
+        out["coupling_warning"] = (f"coupling error estimate {est['deck']:+.2f} % on deck a_w,z "
+                                   f"at step {scenario.step:g} s ({scenario.algorithm}); {hint}")
+    if contacts:
+        from .coupling_check import contact_warning
+        extra = contact_warning(chain, params, scenario.step, scenario.algorithm, contacts)
+        if extra:
+            out["coupling_warning"] = "; ".join(filter(None, [out.get("coupling_warning"), *extra]))
+    out["coupling_estimate_s"] = time.perf_counter() - t0
+    return out
 
 
 # Deck acceleration at t = 0 that still counts as rest: far above the round-off of the

@@ -89,7 +89,7 @@ def _screen_drive(scenario, backend, notes=None) -> _Drive:
     linear is re-driven on the monolithic screen (screen.linearity_error)."""
     from ..cosim.scenario import prepare
     from . import screen
-    _, params = prepare(scenario)
+    _, params = prepare(scenario, check_step=False)  # no coupling step in a screen
     if backend == "linear":
         t, sig = screen.linear_signals(params, scenario.isolator, scenario.duration, OUTPUT_DT)
         err, mount = screen.linearity_error(params, scenario.isolator, sig)
@@ -154,7 +154,7 @@ def static_state(spec: EvalSpec, design: dict) -> tuple[float, float]:
     from ..cosim.components import physics_class
     from ..cosim.scenario import prepare
     sc = spec.scenario(spec.roads[0] if spec.roads else "flat", design, duration=1.0)
-    system, params = prepare(sc)
+    system, params = prepare(sc, check_step=False)
     cls = physics_class(system.elements["Isolator"].source)
     iso = cls(**params["Isolator"])
     iso.check_consistency()
@@ -216,7 +216,7 @@ def _stable_step(isolator: str, step: float, overrides: tuple) -> float:
     from ..cosim.scenario import Scenario, prepare
     from .screen import stable_step
     _, params = prepare(Scenario(isolator=isolator, road="flat", duration=1.0, step=step,
-                                 overrides=dict(overrides)))
+                                 overrides=dict(overrides)), check_step=False)
     return stable_step(params, isolator, step)
 
 

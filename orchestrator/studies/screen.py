@@ -40,17 +40,11 @@ from functools import lru_cache
 import numpy as np
 
 from stretcher_fmi.errors import InputError
+from stretcher_fmi.linear_chain import (  # noqa: F401  (the screen's linearisation)
+    _H, LINEAR_OUTPUTS, NOT_LINEARISABLE, LinearChain, _jacobian, isolator_tangent)
 
-NOT_LINEARISABLE = ("SemiActive",)
 LINEARITY_TOL = 0.05
-# |λ|·h up to which the Gauss–Seidel coupling (inputs extrapolated linearly) stays stable on
-# the chain's fastest mode: a scalar mode ẋ = λx with its force extrapolated is stable below
-# |λ|h = 1; in the chain the Damped default's 783 1/s deck pitch mode (segment patient) runs
-# at 1 ms (0.78) and a TwoStage design with cz = 4000 N s/m (1193 1/s, 1.19) diverges.
-COUPLING_RATE_LIMIT = 0.8
-_H = 1e-7  # central-difference step of the isolator linearisation (m, m/s)
-LINEAR_OUTPUTS = ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az",
-                  "Occupant.head_az") + tuple(f"Isolator.defl{i}_z" for i in range(1, 5))
+
 
 
 def monolithic_signals(params: dict, isolator: str, duration: float, output_dt: float = 1e-3):
@@ -87,26 +81,6 @@ def _num(v):
     return int(f) if f.is_integer() and "." not in v and "e" not in v.lower() else f
 
 
-def _jacobian(fun, z0: np.ndarray) -> np.ndarray:
-    cols = []
-    for j in range(len(z0)):
-        zp, zm = z0.copy(), z0.copy()
-        zp[j] += _H
-        zm[j] -= _H
-        cols.append((np.asarray(fun(zp.tolist()), float) - np.asarray(fun(zm.tolist()), float))
-                    / (2.0 * _H))
-    return np.array(cols).T
-
-
-def isolator_tangent(iso, u0) -> tuple[np.ndarray, np.ndarray]:
-    """(∂y/∂u, ∂y/∂x) of an isolator's outputs y at inputs u0 and states at rest, by central
-    differences (step _H): the isolator's linearisation about its equilibrium."""
-    nu = len(u0)
-    z0 = np.concatenate([np.asarray(u0, float), np.zeros(len(iso.STATES))])
-    Jy = _jacobian(lambda z: iso.output_map(0.0, z[nu:], z[:nu]), z0)
-    return Jy[:, :nu], Jy[:, nu:]
-
-
 def deck_heave(params: dict, isolator: str) -> dict:
     """Natural frequency and damping ratio of the deck heave on the isolator's vertical
     tangent at rest, the floor held: deck + patient as one mass m (below the cushion modes,
@@ -118,133 +92,32 @@ def deck_heave(params: dict, isolator: str) -> dict:
     steady value, so the tangent is taken with τ = 0); for SelfLevelling the actuator
     extension is held, its rate law ṡ = −l/τ acting through the damper adds cz/τ to the
     stiffness."""
-    from stretcher_fmi import ports
-    from stretcher_fmi.isolators import VARIANTS
     from stretcher_fmi.isolators.base import mass_spring_mode
-    from stretcher_fmi.isolators.elements import SKYHOOK_V_RESOLUTION
+    from stretcher_fmi.linear_chain import vertical_tangents
     from stretcher_fmi.occupant import Occupant
-    values = dict(params["Isolator"])
-    names = VARIANTS[isolator].input_names()
-    u0 = np.zeros(len(names))
-    if "valve_tau" in {s.name for s in VARIANTS[isolator].parameter_specs()}:
-        values["valve_tau"] = 0.0
-        # the skyhook commands c_min below its velocity resolution: take the tangent with the
-        # deck moving (floor held, v_rel = v_deck), where the command is clip(c_sky)
-        for i in range(1, ports.N_MOUNTS + 1):
-            u0[names.index(f"top{i}_vz")] = 100.0 * SKYHOOK_V_RESOLUTION
-    iso = VARIANTS[isolator](**values)
-    outs = iso.output_names()
-    Yu, _ = isolator_tangent(iso, u0)
-    k = c = 0.0
-    for i in range(1, ports.N_MOUNTS + 1):
-        row = outs.index(f"force{i}_z")
-        k -= Yu[row, names.index(f"top{i}_z")]
-        c -= Yu[row, names.index(f"top{i}_vz")]
+    ks, cs = vertical_tangents(isolator, params["Isolator"], moving=True)
+    k, c = sum(ks), sum(cs)
     m = Occupant(**params.get("Occupant", {})).total_mass()
     fn, zeta = mass_spring_mode(k, c, m)
     return {"mass_kg": m, "stiffness_N_per_m": k, "damping_N_s_per_m": c,
             "natural_frequency_hz": fn, "damping_ratio": zeta}
 
 
-def stable_step(params: dict, isolator: str, step: float) -> float:
-    """`step`, or the largest step / n (n = 2, 3, ...) with |λ|_max·h ≤ COUPLING_RATE_LIMIT,
-    λ_max the fastest eigenvalue of the chain linearised at rest: the deck alone (the
-    segment patient rides on its cushion) on stiffly damped mounts has real modes of a few
-    hundred to a thousand 1/s (pitch: c·Σdx²/I_yy), which an explicit coupling step must
-    resolve. Dividing the step keeps the samples on the nominal grid. Variants the screen
-    cannot linearise (SemiActive), and chains it refuses, keep `step`."""
-    import math
+def stable_step(params: dict, isolator: str, step: float, algorithm: str = "gauss-seidel") -> float:
+    """`step`, or step / n for the smallest n = 2, 3, ... (up to 64) at which the master's
+    coupled step of the chain linearised at rest does not grow
+    (``coupling_error.CoupledStep.growth``): a design whose fastest coupled mode the step
+    cannot follow is run at a step that can, on the nominal grid. Chains the model cannot
+    represent keep `step`."""
+    from stretcher_fmi.coupling_error import CoupledStep
     try:
-        rate = float(np.abs(LinearChain(params, isolator).eigenvalues()).max())
+        chain = LinearChain(params, isolator, moving=True)
     except InputError:
         return step
-    n = max(1, math.ceil(rate * step / COUPLING_RATE_LIMIT - 1e-9))
-    return step / n
-
-
-class LinearChain:
-    """State-space matrices of the chain linearised about its static equilibrium."""
-
-    def __init__(self, params: dict, isolator: str):
-        from stretcher_fmi.monolithic import CoupledSystem
-        if isolator in NOT_LINEARISABLE:
-            raise InputError(f"the linear screen cannot represent {isolator} (its law has no "
-                             f"tangent at rest); use --screen monolithic")
-        p = {k: dict(v) for k, v in params.items()}
-        p["Road"] = {"road_type": 4, "duration": 1.0}  # the road enters as samples only
-        cs = CoupledSystem(p, isolator)
-        if not cs.fast:
-            raise InputError("the linear screen needs symmetric vehicle dampers "
-                             "(Vehicle.damper_rebound_ratio = 1)")
-        iso = cs.isolator
-        nv, no, ni = cs.nv, cs.no, cs.ni
-        n = nv + no
-        u0 = np.asarray(cs._p, float)
-        nu = len(u0)
-        z0 = np.concatenate([u0, np.zeros(ni)])
-        Yu, Yx = isolator_tangent(iso, u0)
-        m = len(cs._force_idx)
-        W, P = cs._W, cs._P
-        Wx, Wr, Wf = W[:, :n], W[:, n:n + 8], W[:, n + 8:n + 8 + m]
-        Fu, Fx = Yu[cs._force_idx], Yx[cs._force_idx]
-        N = n + ni
-        A = np.zeros((N, N))
-        B = np.zeros((N, 8))
-        A[:n, :n] = Wx + Wf @ Fu @ P
-        A[:n, n:] = Wf @ Fx
-        B[:n] = Wr
-        if ni:
-            Jd = _jacobian(lambda z: iso.derivatives(0.0, z[nu:], z[:nu]), z0)
-            A[n:, :n] = Jd[:, :nu] @ P
-            A[n:, n:] = Jd[:, nu:]
-        # the force-dependent part of an output row r·[..., f, ...] in terms of the states
-        Fs = np.hstack([Fu @ P, Fx])  # f − f0 = Fs·x
-        veh, occ = cs.vehicle.output_names(), cs.occupant.output_names()
-        iso_out = iso.output_names()
-        y0 = iso.output_map(0.0, [0.0] * ni, u0.tolist())
-        C, D, self.offsets = [], [], {}
-        for label in LINEAR_OUTPUTS:
-            inst, _, name = label.partition(".")
-            c, d = np.zeros(N), np.zeros(8)
-            if inst == "Vehicle":
-                r = cs._Wv[veh.index(name)]
-                c[:nv], d[:] = r[:nv], r[nv:nv + 8]
-                c -= r[nv + 8:nv + 8 + m] @ Fs  # the floor gets −f
-            elif inst == "Occupant":
-                r = cs._Wo[occ.index(name)]
-                c[nv:n] = r[:no]
-                c += r[no:no + m] @ Fs
-            else:  # isolator deflection: its static (total) value is added back
-                k = iso_out.index(name)
-                c[:n], c[n:] = Yu[k] @ P, Yx[k]
-                self.offsets[label] = float(y0[k])
-            C.append(c)
-            D.append(d)
-        # states with no dynamics and no coupling (idle Bouc-Wen or segment states) carry
-        # a zero eigenvalue and nothing else: drop them
-        keep = np.array([A[k].any() or A[:, k].any() or B[k].any() for k in range(N)])
-        self.A, self.B = A[np.ix_(keep, keep)], B[keep]
-        self.C, self.D = np.array(C)[:, keep], np.array(D)
-        self.labels = LINEAR_OUTPUTS
-
-    def eigenvalues(self) -> np.ndarray:
-        return np.linalg.eigvals(self.A)
-
-    def response(self, R: np.ndarray, dt: float) -> np.ndarray:
-        """Outputs (n_out, n) for road samples R (n, 8) from rest (module docstring)."""
-        n = R.shape[0]
-        nfft = 2 * n
-        Rf = np.fft.rfft(R, nfft, axis=0).T
-        s = 2j * np.pi * np.fft.rfftfreq(nfft, dt)
-        lam, V = np.linalg.eig(self.A)
-        if lam.real.max() >= 0.0 and np.abs(lam).min() > 1e-9:
-            raise InputError(f"the linearised chain is unstable (eigenvalue "
-                             f"{lam[np.argmax(lam.real)]:.3g} 1/s)")
-        Q = np.linalg.solve(V, self.B) @ Rf
-        den = s[None, :] - lam[:, None]
-        den[np.abs(den) < 1e-12] = 1e-12  # a decoupled zero mode at ω = 0 carries nothing
-        Y = (self.C @ V) @ (Q / den) + self.D @ Rf
-        return np.fft.irfft(Y, nfft, axis=1)[:, :n]
+    for n in range(1, 65):
+        if CoupledStep(chain.parts, step / n, algorithm).growth() <= 1.0 + 1e-7:
+            return step / n
+    return step / 64
 
 
 def linear_signals(params: dict, isolator: str, duration: float, output_dt: float = 1e-3):

@@ -129,6 +129,9 @@ def prepare(spec: ShockSpec, variant: str):
     if spec.duration is None and spec.base == "vehicle":
         sc.duration = spec.run_duration(float(params["Road"].get("wheelbase", 3.3)))
         params["Road"]["duration"] = sc.duration
+    if spec.base == "vehicle":
+        from ..cosim.coupling_check import check_step
+        check_step(system, params, sc.step, sc.algorithm)
     return system, params, sc
 
 

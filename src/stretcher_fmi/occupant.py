@@ -113,6 +113,10 @@ class Occupant(LinearSteppingMixin, Component):
         *mount_layout_params(),
         Param("mount_dz", 0.0, "m", -0.5, 0.5, "mount attachment height above the deck plane"),
         Param("g", 9.81, "m/s2", 0.0, 20.0, "gravity"),
+        *(Param(f"coupling_c{i}", 0.0, "N.s/m", 0.0, 1e9,
+                f"mount {i} vertical tangent damping taken implicitly within a step "
+                f"(stretcher_fmi.implicit_coupling; the runner sets it from the isolator at "
+                f"rest; 0: explicit coupling)") for i in range(1, N + 1)),
     )
     INPUTS = tuple(Port(n, "N", "force of isolator on the deck (incl. static preload)")
                    for n in _FORCES)
@@ -197,7 +201,20 @@ class Occupant(LinearSteppingMixin, Component):
         Wf = np.hstack([A, B, b[:, None]])
         self._rows = [[(j, float(c)) for j, c in enumerate(row) if c != 0.0] for row in Wf]
         self._out = self._output_matrix(A, B, b, seg)
+        self._setup_coupling()
         self._lin_invalidate()
+
+    def _setup_coupling(self) -> None:
+        """Rows q_i = c_i ż_i of the deck ends whose damping is taken implicitly, or None."""
+        c = [self.p[f"coupling_c{i}"] for i in range(1, N + 1)]
+        self._implicit = {}
+        self._q_prev = None
+        if not any(c):
+            self._L = None
+            return
+        # output rows 6i+5 are top{i}_vz (states only)
+        self._L = np.array([c[i] * self._out[6 * i + 5, :2 * NQ] for i in range(N)])
+        self._z_cols = [3 * i + 2 for i in range(N)]
 
     def _output_matrix(self, A, B, b, seg):
         """[Cy Dy dy]: every output as an affine map of (x, u)."""
@@ -270,11 +287,47 @@ class Occupant(LinearSteppingMixin, Component):
 
     def step_outputs(self, t, h, u):
         """do_step + outputs at t + h (Component.step_outputs) as one matrix product
-        (LinearSteppingMixin._fast_step_outputs)."""
+        (LinearSteppingMixin._fast_step_outputs, or the implicit coupling's step)."""
         if h <= 0.0:
             Component.do_step(self, t, h, u)
             return self.outputs(t + h, self.extrapolated_inputs(u))
-        return self._fast_step_outputs(h, u)
+        if self._L is None:
+            return self._fast_step_outputs(h, u)
+        return self._implicit_step_outputs(h, u)
+
+    def _implicit_step_outputs(self, h, u):
+        from .implicit_coupling import implicit_step_matrix
+        e = self._implicit.get(h)
+        if e is None:
+            if len(self._implicit) >= self._LIN_CACHE_SIZE:
+                self._implicit.pop(next(iter(self._implicit)))
+            A, B, b = self._abc
+            e = self._implicit[h] = implicit_step_matrix(A, B, b, self._L, self._z_cols,
+                                                         self._out, h)
+        dot, n, ny, nq, pack = e
+        hold = self._u_prev is None or not self.p["input_extrapolation"]
+        up = u if hold else self._u_prev
+        if hold or self._q_prev is None:  # no slope yet: q_prev = q_k
+            qp = (self._L @ np.asarray(self.x)).tolist()
+        else:
+            qp = self._q_prev
+        r = dot(np.frombuffer(pack(*self.x, *u, *up, *qp, 1.0))).tolist()
+        self._q_prev = r[ny:nq]
+        self.x = r[:n]
+        self._commit_lazy(u, h)
+        return r[n:ny]
+
+    def reset(self) -> None:
+        super().reset()
+        self._q_prev = None
+
+    def extra_state(self):
+        """Model memory beyond the states (FMU get/set state): q of the last step start."""
+        q = getattr(self, "_q_prev", None)
+        return {"q_prev": None if q is None else list(q)}
+
+    def set_extra_state(self, extra) -> None:
+        self._q_prev = None if extra is None else extra.get("q_prev")
 
     def _fused_out_matrix(self):
         return self._out

@@ -1,0 +1,163 @@
+"""The coupling step of a run judged by its model: stable or refused before the run, and the
+error it costs estimated after it (stretcher_fmi.coupling_error on the chain linearised at
+rest, driven by the road samples the run drove).
+
+Available for a chain of our own Vehicle, Occupant and isolator physics (the default system,
+or an .ssp of our components); for a user's isolator FMU, a rig or a replayed axle record
+there is no model to judge by: nothing is refused and the estimate is None with the reason.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from stretcher_fmi import ports
+from stretcher_fmi.errors import InputError
+
+from .components import physics_class
+from .observers import Observer
+
+# above this estimate (in %) a run warns with a step that would meet it
+ERROR_WARN_PCT = 1.0
+# the output whose error is estimated and reported, and the ones shown beside it
+OUTPUTS = {"deck": ("Occupant.deck_az", "Wk"), "pelvis": ("Occupant.pelvis_az", "Wk"),
+           "floor": ("Vehicle.floor_az", "Wk")}
+
+
+_CHAINS: dict = {}
+
+
+def linear_chain(system, params: dict, algorithm: str):
+    """(LinearChain, None) for a chain the model represents, else (None, reason); the last
+    few are kept (a run checks its step before and estimates its error after)."""
+    key = (algorithm, tuple(sorted((n, el.source) for n, el in system.elements.items())),
+           repr(sorted((i, sorted(v.items())) for i, v in params.items() if i != "Road")))
+    if key not in _CHAINS:
+        if len(_CHAINS) >= 4:
+            _CHAINS.pop(next(iter(_CHAINS)))
+        _CHAINS[key] = _linear_chain(system, params, algorithm)
+    return _CHAINS[key]
+
+
+def _linear_chain(system, params: dict, algorithm: str):
+    from stretcher_fmi.linear_chain import LinearChain
+    if algorithm not in ("gauss-seidel", "jacobi"):
+        return None, f"no model of the '{algorithm}' algorithm"
+    names = {n: el.source for n, el in system.elements.items()}
+    iso = names.get("Isolator")
+    if names.get("Vehicle") != "Vehicle" or names.get("Occupant") != "Occupant" or \
+            "Road" not in names:
+        return None, "the chain is not Road, Vehicle, Isolator and Occupant of this package"
+    if iso is None or physics_class(iso) is None:
+        return None, "the isolator is a user's FMU (no linear model of it)"
+    if params.get("Vehicle", {}).get("excitation_mode", 0) == 1:
+        return None, "the Vehicle replays axle motion (excitation_mode 1)"
+    try:
+        return LinearChain(params, iso, moving=True), None
+    except (InputError, np.linalg.LinAlgError) as exc:
+        return None, str(exc)
+
+
+def check_step(system, params: dict, step: float, algorithm: str) -> None:
+    """Refuse a step at which the coupled step of the linearised chain grows (InputError,
+    naming the growth per step and the largest stable step)."""
+    from stretcher_fmi.coupling_error import CoupledStep, largest_stable_step
+    chain, _ = linear_chain(system, params, algorithm)
+    if chain is None:
+        return []
+    growth = CoupledStep(chain.parts, step, algorithm).growth()
+    if growth > 1.0 + 1e-7:
+        h_ok = largest_stable_step(chain.parts, algorithm, step)
+        raise InputError(
+            f"step {step:g} s cannot be stable for this chain ({system.elements['Isolator'].source}, "
+            f"{algorithm}): linearised at rest, its coupled step grows ×{growth:.3g} per step "
+            f"(fastest mode {_fastest(chain):.0f} 1/s); the largest stable step is "
+            f"{_round_down(h_ok):g} s")
+
+
+def _fastest(chain) -> float:
+    return float(np.abs(chain.eigenvalues()).max())
+
+
+def _round_down(h: float) -> float:
+    """h rounded down to two significant digits (a step a user can type)."""
+    e = 10.0 ** (math.floor(math.log10(h)) - 1)
+    return math.floor(h / e) * e
+
+
+def contact_warning(chain, params: dict, step: float, algorithm: str, contacts: int) -> list[str]:
+    """For a run that touched its limiters: with every limiter in contact at its
+    full-damping penetration d (IMPACT stiffness k·e·d^(e−1), damping cmax on the vertical
+    axis), would the coupled step still be stable? (A contact lasts a few steps, so an
+    unstable contact step need not diverge; the warning says which step would be safe.)"""
+    from dataclasses import replace
+
+    from stretcher_fmi.coupling_error import CoupledStep, largest_stable_step
+    iso = params.get("Isolator", {})
+    from stretcher_fmi.isolators import VARIANTS
+    spec = {s.name: s.default for s in VARIANTS[chain.isolator].parameter_specs()}
+    spec.update(iso)
+    if not spec.get("limiter_enabled", 0):
+        return []
+    k = spec["limiter_k"] * spec["limiter_e"] * spec["limiter_d"] ** (spec["limiter_e"] - 1.0)
+    c = spec["limiter_cmax"]
+    p = chain.parts
+    names = VARIANTS[chain.isolator].input_names()
+    Fu = p.Fu.copy()
+    for i in range(1, ports.N_MOUNTS + 1):
+        row = 3 * (i - 1) + 2
+        for side, sign in (("top", -1.0), ("base", 1.0)):
+            Fu[row, names.index(f"{side}{i}_z")] += sign * k
+            Fu[row, names.index(f"{side}{i}_vz")] += sign * c
+    contact = replace(p, Fu=Fu)
+    if CoupledStep(contact, step, algorithm).growth() <= 1.0 + 1e-7:
+        return []
+    h_ok = largest_stable_step(contact, algorithm, step)
+    return [f"{contacts} limiter contact(s), and step {step:g} s is not stable while a limiter "
+            f"is in contact (IMPACT stiffness {k:.3g} N/m, damping {c:g} N s/m at "
+            f"{spec['limiter_d'] * 1e3:g} mm): contact forces may be off; "
+            f"{_round_down(h_ok):g} s is stable in contact"]
+
+
+class RoadSamples(Observer):
+    """The 8 road signals the Vehicle reads (``ports.road_outputs`` order), at t0 and after
+    every step, for the coupling estimate."""
+
+    def start(self, master):
+        road = master.by_name.get("Road")
+        names = ports.road_outputs()
+        self.ok = road is not None and all(n in road.out_index for n in names)
+        n = int(round((master.stop_time - master.start_time) / master.h)) + 1
+        self.R = np.zeros((n if self.ok else 0, 8))
+        if self.ok:
+            self._idx = np.array([master.y_offset["Road"] + road.out_index[s] for s in names])
+            self.sample(0, master.start_time, master)
+        self.count = 1 if self.ok else 0
+
+    def sample(self, k, t, master):
+        if self.ok:
+            master.Y.take(self._idx, out=self.R[k])
+            self.count = k + 1
+
+
+def estimate(chain, road: np.ndarray, step: float, algorithm: str) -> dict:
+    """Relative coupling error (%) of deck, pelvis and floor a_w,z for these road samples."""
+    from stretcher_fmi.coupling_error import coupling_errors
+    labels = {label: w for label, w in OUTPUTS.values()}
+    errs = coupling_errors(chain, road, step, algorithm, labels)
+    return {where: 100.0 * errs[label] for where, (label, _) in OUTPUTS.items()}
+
+
+def step_for(chain, road: np.ndarray, step: float, algorithm: str,
+             target_pct: float = ERROR_WARN_PCT) -> float | None:
+    """The largest step h/n (n = 2..20) whose deck estimate is within 80 % of the target, on
+    the road samples interpolated to it; None if none is."""
+    t = step * np.arange(len(road))
+    for n in range(2, 21):
+        h = step / n
+        tn = np.arange(0.0, t[-1] + 0.5 * h, h)
+        fine = np.column_stack([np.interp(tn, t, road[:, j]) for j in range(road.shape[1])])
+        if abs(estimate(chain, fine, h, algorithm)["deck"]) <= 0.8 * target_pct:
+            return _round_down(h)
+    return None
