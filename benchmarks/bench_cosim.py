@@ -75,9 +75,72 @@ def scenario(duration, **kw):
     return Scenario(duration=duration, **kw)
 
 
-def run_cosim(duration, paths):
+def run_cosim(duration, paths, **kw):
     from orchestrator.cosim.scenario import run
-    return run(scenario(duration), fmu_paths=paths)
+    return run(scenario(duration, **kw), fmu_paths=paths)
+
+
+# ---- coupling error: the estimate against the truth ----------------------------------------
+CALIBRATION_REF_STEP = 1e-4
+
+
+def calibration_rows(duration, steps, algorithms, variants, roads, paths):
+    """Per variant, road, algorithm and step: the true relative error (%) of deck and pelvis
+    a_w,z against a 0.1 ms Gauss–Seidel run sampled at the same instants, and the run's own
+    estimate; steps the model refuses, or runs that diverge, are marked."""
+    from orchestrator.cosim.scenario import Scenario, run
+    from stretcher_fmi.comfort.evaluate import weighted_rms
+    from stretcher_fmi.errors import InputError, SimulationError
+    rows = []
+    for variant in variants:
+        for road in roads:
+            ref = run(Scenario(isolator=variant, road=road, duration=duration,
+                               step=CALIBRATION_REF_STEP), fmu_paths=paths)
+            for algorithm in algorithms:
+                for h in steps:
+                    row = {"variant": variant, "road": road, "algorithm": algorithm, "step_s": h}
+                    rows.append(row)
+                    try:
+                        res = run(Scenario(isolator=variant, road=road, duration=duration,
+                                           step=h, algorithm=algorithm), fmu_paths=paths)
+                    except InputError as exc:
+                        row["refused"] = str(exc)[:80]
+                        continue
+                    except SimulationError as exc:
+                        row["diverged"] = str(exc)[:80]
+                        continue
+                    every = int(round(h / CALIBRATION_REF_STEP))
+                    for body in ("deck", "pelvis"):
+                        x = ref.data[::every, ref.columns.index(f"Occupant.{body}_az")]
+                        true = res.summary[body]["aw_z"] / weighted_rms(
+                            x, 1.0 / (CALIBRATION_REF_STEP * every), "Wk") - 1.0
+                        row[f"{body}_true_pct"] = 100.0 * true
+                    row["deck_est_pct"] = res.summary["coupling_error_pct"]
+                    row["pelvis_est_pct"] = res.summary["coupling_error"]["pelvis"]
+                    row["estimate_share"] = res.summary["coupling_estimate_s"] / res.wall_time
+    return rows
+
+
+def calibrated(true: float, est: float) -> bool:
+    """Issue 15's criterion: within a factor of 2 where |true| > 0.3 %, below 1 % where
+    |true| < 0.5 %."""
+    if abs(true) > 0.3 and not (0.5 <= est / true <= 2.0):
+        return False
+    return not (abs(true) < 0.5 and abs(est) >= 1.0)
+
+
+def print_calibration(rows) -> None:
+    print(f"  {'variant':20s} {'road':8s} {'algorithm':13s} {'step ms':>7s}  "
+          f"{'deck true':>9s} {'estimate':>9s}  {'pelvis true':>11s} {'estimate':>9s}  ok")
+    for r in rows:
+        head = f"  {r['variant']:20s} {r['road']:8s} {r['algorithm']:13s} {r['step_s'] * 1e3:7.2f}"
+        if "deck_true_pct" not in r:
+            print(f"{head}  {'refused: ' + r['refused'] if 'refused' in r else 'diverged: ' + r['diverged']}")
+            continue
+        ok = calibrated(r["deck_true_pct"], r["deck_est_pct"]) and \
+            calibrated(r["pelvis_true_pct"], r["pelvis_est_pct"])
+        print(f"{head}  {r['deck_true_pct']:+8.3f}% {r['deck_est_pct']:+8.3f}%  "
+              f"{r['pelvis_true_pct']:+10.3f}% {r['pelvis_est_pct']:+8.3f}%  {'yes' if ok else 'NO'}")
 
 
 def timed_algorithm():
@@ -275,7 +338,13 @@ def main(argv=None) -> int:
                          "linear steps, nonlinear isolator), linear (linearised chain in the "
                          "frequency domain, the optimiser's screen) (DOP853,fast,linear)")
     ap.add_argument("--skip", default="", help="comma-separated stages to skip: "
-                    "cosim,instrumented,monolithic,libcosim,compare")
+                    "cosim,cosim1ms,instrumented,monolithic,libcosim,compare,calibration")
+    ap.add_argument("--calibration-duration", type=float, default=10.0,
+                    help="simulated seconds per run of the coupling-error table (10)")
+    ap.add_argument("--calibration-steps", default="0.0005,0.001,0.002,0.0025,0.004,0.005,0.01",
+                    help="communication steps of the coupling-error table, s")
+    ap.add_argument("--calibration-variants", default="WireRope,Damped,TwoStage,SemiActive,"
+                    "QuasiZeroStiffness,SelfLevelling", help="isolator variants of the table")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     ap.add_argument("--_child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -326,7 +395,19 @@ def main(argv=None) -> int:
             pw = res.summary["pelvis"]["aw_z"]
         show("cosim", {"wall_s": _median(ws), "cpu_s": _median(cs), "rtf": D / _median(ws),
                        "rtf_cpu": D / _median(cs), "deck_aw_z": aw, "pelvis_aw_z": pw, "walls": ws,
+                       "coupling_error_pct": res.summary["coupling_error_pct"],
+                       "estimate_share": res.summary["coupling_estimate_s"] / res.wall_time,
                        "rss_mb": _rss_mb()})
+
+    if "cosim1ms" not in skip and DEFAULT_STEP != 1e-3:  # the same drive at the old default
+        ws = []
+        for _ in range(R):
+            res, w, _ = _timed(run_cosim, D, paths, step=1e-3)
+            ws.append(w)
+        show("cosim at 1 ms", {"wall_s": _median(ws), "rtf": D / _median(ws),
+                               "deck_aw_z": res.summary["deck"]["aw_z"],
+                               "coupling_error_pct": res.summary["coupling_error_pct"],
+                               "walls": ws})
 
     if "instrumented" not in skip:
         import numpy as np
@@ -395,6 +476,17 @@ def main(argv=None) -> int:
                      {"wall_s": _median(ws), "cpu_s": _median(cs), "rtf": D / _median(ws),
                       "deck_aw_z": aw, "walls": ws, "rss_mb": _rss_mb()})
 
+    if "calibration" not in skip:
+        print(f"coupling error of deck and pelvis a_w,z: true (vs a "
+              f"{CALIBRATION_REF_STEP * 1e3:g} ms run at the same instants) and the run's "
+              f"estimate, {args.calibration_duration:g} s drives:")
+        rows = calibration_rows(args.calibration_duration,
+                                [float(x) for x in args.calibration_steps.split(",")],
+                                ("gauss-seidel", "jacobi"),
+                                args.calibration_variants.split(","), ("gravel", "asphalt"), paths)
+        print_calibration(rows)
+        st["calibration"] = rows
+
     if args.memory:
         mem = {}
         for path in ["cosim"] + [f"monolithic:{m}" for m in args.mono_methods.split(",") if m] \
@@ -410,7 +502,20 @@ def main(argv=None) -> int:
     cos = st.get("cosim", {}).get("wall_s")
     lines = []
     if cos:
-        lines.append(("real-time factor of the co-simulation (>= 20)", D / cos, D / cos >= 20))
+        lines.append((f"real-time factor at the default step {DEFAULT_STEP:g} s (>= 20)", D / cos,
+                      D / cos >= 20))
+        c1 = st.get("cosim at 1 ms", {}).get("wall_s")
+        if c1:
+            lines.append(("speed-up of the default step over 1 ms", c1 / cos, None))
+        share = st["cosim"]["estimate_share"]
+        lines.append(("coupling estimate's share of the run's wall time (<= 0.05)", share,
+                      share <= 0.05))
+    cal = [r for r in st.get("calibration", []) if "deck_true_pct" in r]
+    if cal:
+        ok = sum(calibrated(r["deck_true_pct"], r["deck_est_pct"]) for r in cal)
+        lines.append((f"calibrated deck estimates, of {len(cal)} runs", ok, ok == len(cal)))
+        worst = max(r["estimate_share"] for r in cal)
+        lines.append(("largest estimate share of a run's wall time (<= 0.05)", worst, worst <= 0.05))
     if "instrumented loop" in st:
         ov = st["instrumented loop"]["overhead_share"]
         lines.append(("master overhead outside doStep (<= 0.25)", ov, ov <= 0.25))

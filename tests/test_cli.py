@@ -88,7 +88,7 @@ BAD = [
     (["run", "--road", "csv:/nonexistent.csv"], "road CSV not found"),
     (["run", "--step", "0"], "--step"),
     (["run", "--step", "-1e-3"], "--step"),
-    (["run", "--step", "0.5"], "too large for stability"),
+    (["run", "--step", "0.5"], "cannot be stable"),
     (["run", "--duration", "-3"], "--duration"),
     (["run", "--speed", "0"], "--speed"),
     (["run", "--speed", "900"], "--speed"),

@@ -132,21 +132,6 @@ def test_recorded_columns_carry_the_physics(tmp_path, fmu_paths):
     assert s["head"]["aw_z"] > 0
 
 
-# ---- a failed run --------------------------------------------------------------------------
-@pytest.mark.slow
-def test_a_diverging_run_is_one_line_naming_component_call_and_time(tmp_path, fmu_paths):
-    p = run_cli("run", "--step", "0.02", "--duration", "4", "--no-plots", "--out",
-                str(tmp_path / "r"))
-    assert p.returncode == 1
-    line = p.stderr.strip()
-    assert len(line.splitlines()) == 1 and "Traceback" not in line
-    m = re.match(r"stretcher-fmi run: error: (\w+) (fmi2\w+) t=([\d.]+) s: ", line)
-    assert m, line
-    assert m.group(1) in {"Road", "Vehicle", "Isolator", "Occupant"} and m.group(2) == "fmi2DoStep"
-    assert 0 < float(m.group(3)) < 4
-    assert "--step" in line  # says what to change
-
-
 # ---- build ---------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_build_writes_every_fmu_valid_and_prune_cache_keeps_only_this_version(tmp_path):

@@ -48,8 +48,11 @@ def test_the_example_matches_damped_at_the_same_k_and_c(example_fmu, tmp_path, f
     """Below its limiter clearance, Damped with a linear spring is the example's law; with the
     outputs' missing dependencies read as FMI 2.0 says (every input), the master evaluates
     the FMU after its sources and the two agree to round-off."""
+    # our variants' damping is taken implicitly by the Occupant on their tangent; a user's
+    # FMU gets it only when told (no model of it): same coupling, same figures
+    implicit = [a for i in range(1, 5) for a in ("--set", f"Occupant.coupling_c{i}={C['cz']}")]
     theirs, err = _run(tmp_path / "a", "--isolator-fmu", str(example_fmu), "--duration", "10",
-                       *_sets({**K, **C}))
+                       *_sets({**K, **C}), *implicit)
     ours, _ = _run(tmp_path / "b", "--isolator", "Damped", "--duration", "10", *_sets({**K, **C}))
     assert theirs["isolator"] == "LinearMountIsolator.fmu"
     assert ours["limiter_contacts"] == 0
@@ -192,3 +195,22 @@ def test_the_contract_is_printed(tmp_path):
     assert ports["base2_vy"]["unit"] == "m/s"
     need = {r["name"]: r["need"] for r in c["parameters"]}
     assert need["static_load1"] == "required" and need["mount1_dx"] == "optional"
+
+
+def test_a_diverging_run_is_one_line_naming_component_call_and_time(example_fmu, tmp_path,
+                                                                    fmu_paths):
+    """A user's isolator has no model to judge the step by, so a step its stiff damper
+    cannot take explicitly (cz 5000 N s/m per mount: deck pitch ≈ 1500 1/s, 5 ms) runs and
+    diverges: one line naming the component, the FMI call and the time, exit 1."""
+    p = run_cli("run", "--isolator-fmu", str(example_fmu), "--step", "0.005", "--duration", "4",
+                "--no-plots", "--out", str(tmp_path / "r"), *_sets({**K, **C, "cz": 5000}))
+    assert p.returncode == 1, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert "Traceback" not in p.stderr
+    errors = [ln for ln in lines if ln.startswith("stretcher-fmi run: error:")]
+    assert len(errors) == 1 and errors[0] == lines[-1], p.stderr
+    m = re.match(r"stretcher-fmi run: error: (\w+) (fmi2\w+) t=([\d.]+) s: ", errors[0])
+    assert m, errors[0]
+    assert m.group(1) in {"Road", "Vehicle", "Isolator", "Occupant"} and m.group(2) == "fmi2DoStep"
+    assert 0 < float(m.group(3)) < 4
+    assert "--step" in errors[0]  # says what to change

@@ -229,7 +229,7 @@ RANGE_CASES = [  # (id, argv, expected)
     ("run --step 0", ["run", "--step", "0"], ["--step", "positive"]),
     ("run --step -1e-3", ["run", "--step", "-1e-3"], ["--step", "positive"]),
     ("run --step inf", ["run", "--step", "inf"], ["--step"]),
-    ("run --step too large", ["run", "--step", "0.1"], ["--step 0.1", "too large"]),
+    ("run --step too large", ["run", "--step", "0.1"], ["step 0.1 s", "cannot be stable", "largest stable step"]),
     ("run --duration 0", ["run", "--duration", "0"], ["--duration", "positive"]),
     ("run --duration -5", ["run", "--duration", "-5"], ["--duration", "positive"]),
     ("run --duration nan", ["run", "--duration", "nan"], ["--duration"]),

@@ -59,14 +59,29 @@ def _linear_chain(system, params: dict, algorithm: str):
         return None, str(exc)
 
 
+_STEPS: dict = {}
+
+
+def coupled_step(chain, step: float, algorithm: str):
+    """The model of the master's step (kept: the check before a run and the estimate after
+    it use the same one)."""
+    from stretcher_fmi.coupling_error import CoupledStep
+    key = (id(chain), step, algorithm)
+    if key not in _STEPS:
+        if len(_STEPS) >= 4:
+            _STEPS.pop(next(iter(_STEPS)))
+        _STEPS[key] = (chain, CoupledStep(chain.parts, step, algorithm))
+    return _STEPS[key][1]
+
+
 def check_step(system, params: dict, step: float, algorithm: str) -> None:
     """Refuse a step at which the coupled step of the linearised chain grows (InputError,
     naming the growth per step and the largest stable step)."""
-    from stretcher_fmi.coupling_error import CoupledStep, largest_stable_step
+    from stretcher_fmi.coupling_error import largest_stable_step
     chain, _ = linear_chain(system, params, algorithm)
     if chain is None:
-        return []
-    growth = CoupledStep(chain.parts, step, algorithm).growth()
+        return
+    growth = coupled_step(chain, step, algorithm).growth()
     if growth > 1.0 + 1e-7:
         h_ok = largest_stable_step(chain.parts, algorithm, step)
         raise InputError(
@@ -145,7 +160,8 @@ def estimate(chain, road: np.ndarray, step: float, algorithm: str) -> dict:
     """Relative coupling error (%) of deck, pelvis and floor a_w,z for these road samples."""
     from stretcher_fmi.coupling_error import coupling_errors
     labels = {label: w for label, w in OUTPUTS.values()}
-    errs = coupling_errors(chain, road, step, algorithm, labels)
+    errs = coupling_errors(chain, road, step, algorithm, labels,
+                           coupled_step(chain, step, algorithm))
     return {where: 100.0 * errs[label] for where, (label, _) in OUTPUTS.items()}
 
 

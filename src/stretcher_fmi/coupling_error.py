@@ -194,29 +194,32 @@ def continuous_transfer(chain: LinearChain, f: np.ndarray, labels: list[str]) ->
 
 def _grid(nyquist: float) -> np.ndarray:
     """Frequencies (Hz) at which the transfers are evaluated and between which they are
-    interpolated: 0.05 Hz apart up to 30 Hz (the narrowest resonance of the chain, the deck
-    heave at ζ ≈ 0.08 near 5 Hz, is 0.8 Hz wide), 200 geometric points above."""
-    lo = np.linspace(1e-3, min(30.0, nyquist), 600)
-    hi = np.geomspace(min(30.0, nyquist), nyquist, 200)[1:] if nyquist > 30.0 else []
+    interpolated: 0.1 Hz apart up to 30 Hz (the narrowest resonance of the chain, the deck
+    heave at ζ ≈ 0.08 near 5 Hz, is 0.8 Hz wide), 100 geometric points above."""
+    top = min(30.0, nyquist)
+    lo = np.linspace(1e-3, top, int(round(top / 0.1)) + 1)
+    hi = np.geomspace(top, nyquist, 100)[1:] if nyquist > top else np.zeros(0)
     return np.concatenate([lo, hi])
 
 
 def _interpolate(fg: np.ndarray, H: np.ndarray, f: np.ndarray) -> np.ndarray:
     flat = H.reshape(len(fg), -1)
-    re = np.stack([np.interp(f, fg, flat[:, k].real) for k in range(flat.shape[1])], axis=1)
-    im = np.stack([np.interp(f, fg, flat[:, k].imag) for k in range(flat.shape[1])], axis=1)
-    return (re + 1j * im).reshape((len(f),) + H.shape[1:])
+    out = np.empty((len(f), flat.shape[1]), complex)
+    for k in range(flat.shape[1]):
+        out[:, k] = np.interp(f, fg, flat[:, k].real) + 1j * np.interp(f, fg, flat[:, k].imag)
+    return out.reshape((len(f),) + H.shape[1:])
 
 
 def coupling_errors(chain: LinearChain, R: np.ndarray, h: float, algorithm: str,
-                    labels: dict[str, str]) -> dict[str, float]:
+                    labels: dict[str, str], step: "CoupledStep | None" = None) -> dict[str, float]:
     """Relative error of each output's weighted r.m.s. caused by the coupling at step h.
 
     Both chains are driven by the run's own road samples (the sampled chain as the FMUs saw
     them, the continuous one by their band-limited interpolation: the same to 1e-4 of the
-    error at 10 ms as samples 100 times denser), through the FFT of the record zero-padded to
-    twice its length (a linear convolution from rest), and weighted as the summary is
-    (``weighted_rms``).
+    error at 10 ms as samples 100 times denser) from rest, through the FFT of the record
+    zero-padded to twice its length (a linear convolution), cut to the record and weighted as
+    the summary is (``weighted_rms``; a sum over the padded spectrum instead, which counts
+    the response after the record, misses the 10 ms error by 0.4 points).
 
     Parameters
     ----------
@@ -230,6 +233,8 @@ def coupling_errors(chain: LinearChain, R: np.ndarray, h: float, algorithm: str,
         "gauss-seidel" or "jacobi".
     labels : dict
         Output label ("Occupant.deck_az") → frequency weighting ("Wk").
+    step : CoupledStep, optional
+        The discrete model at (h, algorithm), if already built.
 
     Returns
     -------
@@ -244,13 +249,15 @@ def coupling_errors(chain: LinearChain, R: np.ndarray, h: float, algorithm: str,
     f = np.fft.rfftfreq(nfft, h)
     names = list(labels)
     fg = _grid(0.5 / h)
-    Hd = _interpolate(fg, CoupledStep(chain.parts, h, algorithm).transfer(fg, names), f)
+    step = step or CoupledStep(chain.parts, h, algorithm)
+    Hd = _interpolate(fg, step.transfer(fg, names), f)
     Hc = _interpolate(fg, continuous_transfer(chain, fg, names), f)
     yd = np.fft.irfft(np.einsum("fki,fi->kf", Hd, Rf), nfft, axis=1)[:, :n]
     yc = np.fft.irfft(np.einsum("fki,fi->kf", Hc, Rf), nfft, axis=1)[:, :n]
     out = {}
     for k, lab in enumerate(names):
-        ad, ac = weighted_rms(yd[k], 1.0 / h, labels[lab]), weighted_rms(yc[k], 1.0 / h, labels[lab])
+        ad = weighted_rms(yd[k], 1.0 / h, labels[lab])
+        ac = weighted_rms(yc[k], 1.0 / h, labels[lab])
         out[lab] = float(ad / ac - 1.0) if ac > 0.0 else float("nan")
     return out
 
