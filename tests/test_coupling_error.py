@@ -4,7 +4,9 @@ a vanishing step": 0.5 ms is already within 0.005 % of it), sampled at the insta
 run it judges, so only the coupling differs.
 
 Calibration (issue 15): wherever the true error of deck a_w,z exceeds 0.3 % the estimate is
-within a factor of 2 of it; wherever it is below 0.5 % the estimate is below 1 %."""
+within a factor of 2 of it; wherever it is below 0.5 % the estimate is below 1 %. Not for
+SemiActive above the default step, whose switching skyhook the linear model does not see:
+there the estimate is marked a lower bound (and is one)."""
 from __future__ import annotations
 
 import json
@@ -68,6 +70,10 @@ def test_estimate_is_calibrated_and_the_default_step_within_one_percent(variant,
                   fmu_paths=fmu_paths)
         true, est = _true_errors(res, ref), res.summary["coupling_error_pct"]
         rows.append((step, true["deck"], est))
+        if variant == "SemiActive" and step > DEFAULT_STEP:
+            # the switching skyhook: the linear model sees its tangent only, and says so
+            assert res.summary["coupling_error_lower_bound"] and est < true["deck"], rows
+            continue
         assert _calibrated(true["deck"], est), rows
         if step == DEFAULT_STEP:
             assert abs(true["deck"]) < 1.0 and abs(true["pelvis"]) < 1.0, true

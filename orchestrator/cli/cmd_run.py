@@ -50,8 +50,9 @@ def coupling_text(s: dict) -> str:
         return f"coupling error estimate: n/a ({s.get('coupling_error_note', 'not estimated')})"
     other = s.get("coupling_error", {})
     beside = ", ".join(f"{k} {other[k]:+.2f} %" for k in ("pelvis", "floor") if k in other)
+    bound = " — a lower bound (the isolator's law switches)" if s.get("coupling_error_lower_bound") else ""
     return f"coupling error estimate (step {s['step_s']:g} s): deck a_w,z {est:+.2f} %" + \
-        (f" ({beside})" if beside else "")
+        (f" ({beside})" if beside else "") + bound
 
 
 def print_summary(s: dict, out: Path | None, stream=sys.stdout) -> None:

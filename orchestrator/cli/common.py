@@ -42,7 +42,11 @@ def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) ->
     g.add_argument("--duration", type=positive_float, default=60.0, metavar="S",
                    help="simulated time in s (default 60)")
     g.add_argument("--step", type=positive_float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication step in s (default {DEFAULT_STEP:g})")
+                   help=f"communication step in s (default {DEFAULT_STEP:g}: the coarsest that "
+                        f"keeps every variant's deck and pelvis a_w,z within 1 %% on both "
+                        f"roads); a step the chain's model shows cannot be stable is refused, "
+                        f"and a run whose estimated coupling error exceeds 1 %% says so with a "
+                        f"step that meets it")
     g.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
                    help="master algorithm (default gauss-seidel)")
     g.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE",

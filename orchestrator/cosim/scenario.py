@@ -20,7 +20,10 @@ from .contract import require_isolator_fmu, source_name, user_fmu, variant_label
 from .faults import deferred_interrupt
 from .system import System, default_system, isolator_variant
 
-DEFAULT_STEP = 1e-3
+# the coarsest step keeping every variant's deck and pelvis a_w,z within 1 % on both roads
+# (SemiActive's switching skyhook binds: +0.22 % at 2 ms, +1.6 % at 4 ms; the linear variants
+# stay within 0.6 % up to 4 ms), every variant stable at twice it, recording at 500 Hz
+DEFAULT_STEP = 2e-3
 ROAD_CHOICES = "gravel, asphalt, flat, bump, pit, A..H or csv:PATH"
 
 
@@ -511,6 +514,13 @@ def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResu
             master.free()
 
 
+# variants whose law switches, so that the linear model of the coupling sees only its tangent
+SWITCHING = {"SemiActive": "the skyhook switches its damper between c_min and c_max, which the "
+                           "linearised chain does not see: it under-estimates above 2 ms "
+                           "(measured on gravel: 2.5 ms +0.37 % against −0.01 %, 4 ms +1.6 % "
+                           "against +0.07 %)"}
+
+
 def coupling_summary(system, params: dict, scenario: Scenario, road, contacts: int = 0) -> dict:
     """``coupling_error_pct`` (deck a_w,z, %), the pelvis and floor beside it, how long the
     estimate took, and a warning above coupling_check.ERROR_WARN_PCT naming a step that
@@ -526,8 +536,16 @@ def coupling_summary(system, params: dict, scenario: Scenario, road, contacts: i
     out = {"coupling_error_pct": est["deck"],
            "coupling_error": {k: v for k, v in est.items()},
            "coupling_error_note": "estimate of the chain linearised at rest "
-                                  "(stretcher_fmi.coupling_error)"}
-    if abs(est["deck"]) > ERROR_WARN_PCT:
+                                  "(stretcher_fmi.coupling_error)",
+           "coupling_error_lower_bound": False}
+    if chain.isolator in SWITCHING:
+        out["coupling_error_lower_bound"] = True
+        out["coupling_error_note"] = SWITCHING[chain.isolator]
+    if chain.isolator in SWITCHING and scenario.step > DEFAULT_STEP:
+        out["coupling_warning"] = (f"step {scenario.step:g} s: the coupling error estimate of "
+                                   f"{chain.isolator} ({est['deck']:+.2f} %) is a lower bound "
+                                   f"above {DEFAULT_STEP:g} s; {SWITCHING[chain.isolator]}")
+    elif abs(est["deck"]) > ERROR_WARN_PCT:
         better = step_for(chain, R, scenario.step, scenario.algorithm)
         hint = (f"step {better:g} s keeps it within {ERROR_WARN_PCT:g} %" if better else
                 f"no step down to {scenario.step / 20:g} s keeps it within {ERROR_WARN_PCT:g} %")
