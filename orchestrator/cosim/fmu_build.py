@@ -10,7 +10,10 @@ installed. The rezip also puts the native loader in front of pythonfmu's linux64
 and adds the resources' bytecode (hash-checked .pyc), so nothing is written at run time.
 
 FMUs are cached by a hash of every source file they contain, so a run builds them on first
-use and rebuilds only when the sources change.
+use and rebuilds only when the sources change. The same hash names each FMU's copy of the
+physics (``bundle_name``): all Python FMUs of a process share one interpreter and its
+``sys.modules``, so a package name common to several FMUs would be bound to the first FMU's
+unpacked folder (gone when that FMU is unloaded) and to the first build's code.
 """
 from __future__ import annotations
 
@@ -168,14 +171,63 @@ def build_in_subprocess(out_dir: Path, names: list[str]) -> None:
 
 def build_all(out_dir: Path, progress=None) -> dict[str, Path]:
     out = {}
+    source_hash = sources_hash()
     for name, script in fmu_scripts().items():
-        out[name] = build_fmu(script, out_dir)
+        out[name] = build_fmu(script, out_dir, source_hash)
         if progress:
             progress(name)
     return out
 
 
-def build_fmu(script: Path, out_dir: Path) -> Path:
+def bundle_name(model_identifier: str, source_hash: str) -> str:
+    """The name of the physics package inside one FMU of one source version: unique per FMU
+    and per version, so neither another FMU's unpacked folder (which a host may remove when it
+    unloads that FMU) nor another build's code ever serves it."""
+    return f"sfmi_{model_identifier}_{source_hash}"
+
+
+def absolute_self_imports(source: str, package: str = "stretcher_fmi") -> list[str]:
+    """Lines of a module that import `package` by its absolute name (a bundled copy must
+    import itself relatively: the absolute name is another package in the host)."""
+    import ast
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            names = [node.module or ""]
+        else:
+            continue
+        if any(n == package or n.startswith(package + ".") for n in names):
+            found.append(f"line {node.lineno}")
+    return found
+
+
+def _bundle(script: Path, tmp: Path, package: str) -> tuple[Path, Path]:
+    """Copy the physics as `package` and the script, its imports of stretcher_fmi renamed,
+    as `<package>_fmu.py` into tmp; return (script copy, package folder)."""
+    import re
+    pkg = tmp / package
+    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns(*EXCLUDED_SUBPACKAGES, "*.pyc"))
+    for module in sorted(pkg.rglob("*.py")):
+        bad = absolute_self_imports(module.read_text())
+        if bad:
+            raise SimulationError(f"{PACKAGE_DIR / module.relative_to(pkg)}: imports stretcher_fmi by "
+                                  f"its absolute name ({', '.join(bad)}); an FMU's copy must import "
+                                  f"itself relatively (from .x import y)", call="build")
+    text = re.sub(r"^(\s*(?:from|import)\s+)stretcher_fmi\b", rf"\g<1>{package}",
+                  script.read_text(), flags=re.MULTILINE)
+    bad = absolute_self_imports(text)
+    if bad:
+        raise SimulationError(f"{script}: stretcher_fmi imported in a form the build cannot "
+                              f"rename ({', '.join(bad)}); use 'from stretcher_fmi.x import y'",
+                              call="build")
+    copy = tmp / f"{package}_fmu.py"
+    copy.write_text(text)
+    return copy, pkg
+
+
+def build_fmu(script: Path, out_dir: Path, source_hash: str | None = None) -> Path:
     """Build one FMU into out_dir atomically and return its path."""
     from pythonfmu.builder import FmuBuilder
 
@@ -184,19 +236,18 @@ def build_fmu(script: Path, out_dir: Path) -> Path:
     name = _model_identifier(script)
     with tempfile.TemporaryDirectory(prefix="sfmi_build_") as tmp:
         tmp = Path(tmp)
-        pkg = tmp / "stretcher_fmi"
-        shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns(*EXCLUDED_SUBPACKAGES, "*.pyc"))
+        bundled, pkg = _bundle(script, tmp, bundle_name(name, source_hash or sources_hash()))
         docs = tmp / "documentation"
         docs.mkdir()
         readme = script.parent / "README.md"
         if readme.exists():
             shutil.copy2(readme, docs / "README.md")
         extra = [pkg] + [p for p in script.parent.iterdir() if p.suffix == ".csv"]
-        built = FmuBuilder.build_FMU(script, dest=tmp / "out", project_files=extra,
+        built = FmuBuilder.build_FMU(bundled, dest=tmp / "out", project_files=extra,
                                      documentation_folder=docs,
                                      canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                                      canHandleVariableCommunicationStepSize=True)
-        component = _component_of(built)
+        component = _component_of(script)
         completed = tmp / f"{name}.fmu"
         _complete_model_description(Path(built), completed, component)
         final = out_dir / f"{name}.fmu"
@@ -211,13 +262,10 @@ def _same_fs(a: Path, b: Path) -> bool:
         return False
 
 
-def _component_of(fmu: Path):
-    """The physics class behind a built FMU (its script's ``COMPONENT``)."""
+def _component_of(script: Path):
+    """The physics class behind an FMU script (its ``COMPONENT``, from this package)."""
     import importlib.util
-    with zipfile.ZipFile(fmu) as zf:
-        module = zf.read("resources/slavemodule.txt").decode().strip()
-    script = next(p for p in fmu_scripts().values() if p.stem == module)
-    spec = importlib.util.spec_from_file_location(f"_sfmi_probe_{module}", script)
+    spec = importlib.util.spec_from_file_location(f"_sfmi_probe_{script.stem}", script)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return getattr(mod, _model_identifier(script)).COMPONENT
@@ -354,8 +402,9 @@ def validate(fmu: Path) -> list[str]:
 def _main(argv: list[str]) -> int:
     out_dir = Path(argv[0])
     scripts = fmu_scripts()
+    source_hash = sources_hash()
     for name in argv[1:] or list(scripts):
-        build_fmu(scripts[name], out_dir)
+        build_fmu(scripts[name], out_dir, source_hash)
     return 0
 
 
