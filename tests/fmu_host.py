@@ -194,8 +194,11 @@ def run_job(job: dict) -> dict:
 
 
 def _module_files():
-    return {name: getattr(sys.modules[name], "__file__", None)
-            for name in ("stretcher_fmi", "stretcher_fmi.fmu_glue", "numpy") if name in sys.modules}
+    """Where the physics (this package, or an FMU's own copy sfmi_<id>_<hash>) and numpy came
+    from."""
+    return {name: getattr(mod, "__file__", None) for name, mod in list(sys.modules.items())
+            if name in ("stretcher_fmi", "stretcher_fmi.fmu_glue", "numpy")
+            or name.startswith("sfmi_") and name.count(".") <= 1}
 
 
 class _Blocker:

@@ -416,8 +416,9 @@ def test_each_fmu_runs_without_this_package(fmus, tmp_path):
     """Child: python -I -S (no user site, no PYTHONPATH, no .pth files, hence no editable
     install) with only the plain site-packages directories of numpy and fmpy on sys.path, and
     scipy and matplotlib blocked. The FMU is a copy outside the
-    project; stretcher_fmi must be unimportable before loading and come from the FMU's
-    resources after; the outputs equal the physics class stepped here."""
+    project; stretcher_fmi must be unimportable before loading, and the FMU's physics (its own
+    sfmi_<id>_<hash>) come from its resources after; the outputs equal the physics class
+    stepped here."""
     import fmpy
     flags = []
     for mod in (np, fmpy):
@@ -446,7 +447,9 @@ def test_each_fmu_runs_without_this_package(fmus, tmp_path):
         assert r["visible_before_load"] == {"stretcher_fmi": False, "orchestrator": False,
                                             "stretcher_fmi_fmus": False}
         resources = Path(r["unzip_dir"]).resolve() / "resources"
-        for mod in ("stretcher_fmi", "stretcher_fmi.fmu_glue"):
+        bundle = (resources / "slavemodule.txt").read_text().strip().removesuffix("_fmu")
+        assert bundle.startswith(f"sfmi_{name}_") and "stretcher_fmi" not in r["modules"]
+        for mod in (bundle, f"{bundle}.fmu_glue"):
             assert Path(r["modules"][mod]).resolve().is_relative_to(resources), r["modules"]
         assert r["blocked_loaded"] == []
         ref = Reference(cls, job["params"], job["inputs"][0])
