@@ -7,7 +7,8 @@ FMU carries its physics under a name of its own, sfmi_<model identifier>_<source
   simulated before it (forwards and backwards through all ten), with the result it gives alone;
 - two builds of different sources in one process each run their own code;
 - fmpy's SSP master (fmpy.ssp.simulation.simulate_ssp, Jacobi, no exchange in initialisation
-  mode) runs the exported .ssp to within 1 % of our Jacobi deck a_w,z.
+  mode) on the exported .ssp against our Jacobi deck a_w,z: an expected failure while fmpy
+  drops the connections' LinearTransformation (the reason on the test).
 """
 from __future__ import annotations
 
@@ -118,9 +119,8 @@ def test_two_builds_of_different_sources_each_run_their_own(fmu_paths, plain_pyt
     elevation is exactly twice class C's."""
     from fmpy import read_model_description
     a, b = fmu_paths["Road"], _build_changed_road(tmp_path)
-    assert slave_module(a) != slave_module(b)  # another source version, another name
     start = {v.name: v.start for v in read_model_description(str(b)).modelVariables}
-    assert start["road_class"] == "4"
+    assert start["road_class"] == "4"  # b was built from the changed copy
     job = {"kind": "sequence", "stop": 1.5, "interval": 0.01}
     for first, second in ((a, b), (b, a)):
         runs = as_user(plain_python, dict(job, runs=[[str(first), {}], [str(second), {}]]),
@@ -130,12 +130,18 @@ def test_two_builds_of_different_sources_each_run_their_own(fmu_paths, plain_pyt
         assert min(map(abs, by[a])) > 1e-4
         np.testing.assert_allclose(by[b], 2.0 * np.asarray(by[a]), rtol=1e-9,
                                    err_msg=f"{Path(second).parent.name}/Road after {Path(first).parent.name}/Road")
+    assert slave_module(a) != slave_module(b)  # another source version, another name
 
 
-def test_fmpy_ssp_master_runs_the_exported_system_at_rest(plain_python, tmp_path):
-    """fmpy.ssp.simulation.simulate_ssp (Jacobi; values are not exchanged in initialisation
-    mode, so every input is 0 at the first step; LinearTransformation not applied) on the
-    exported .ssp: deck a_w,z within 1 % of `stretcher-fmi run --algorithm jacobi`."""
+@pytest.mark.xfail(strict=True, reason=(
+    "fmpy 0.3.32 simulate_ssp does not apply ssc:LinearTransformation (it looks for "
+    "ssd:LinearTransformation and its loop copies values unscaled), so the floor gets the deck "
+    "force with the wrong sign: deck a_w,z 1.13 vs 0.843 m/s²; with the factor applied, the "
+    "remaining +0.6 % is its first step with every input at 0 N (fmus/README.md)"))
+def test_fmpy_ssp_master_runs_the_exported_system(plain_python, tmp_path):
+    """fmpy.ssp.simulation.simulate_ssp (Jacobi; no exchange in initialisation mode: every
+    connector starts at 0) on the exported .ssp: deck a_w,z within 1 % of
+    `stretcher-fmi run --algorithm jacobi` over the same 10 s at the same step."""
     from stretcher_fmi.comfort.evaluate import weighted_rms
     duration, step = 10.0, 0.001
     ssp = tmp_path / "system.ssp"
