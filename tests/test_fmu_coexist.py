@@ -157,3 +157,15 @@ def test_fmpy_ssp_master_runs_the_exported_system(plain_python, tmp_path):
     assert len(t) == round(duration / step) + 1
     theirs = float(weighted_rms(deck_az, 1.0 / step, "Wk"))
     assert abs(theirs - ours) <= 0.01 * ours, f"fmpy simulate_ssp deck a_w,z {theirs:.4f} vs ours {ours:.4f} m/s²"
+
+
+def test_bundled_imports_are_renamed_or_refused(tmp_path):
+    """In an FMU's copy, `from stretcher_fmi.x import y` becomes `from sfmi_<id>_<hash>.x ...`
+    (at any indentation); `import stretcher_fmi` cannot be renamed and is one-line refused."""
+    from orchestrator.cosim.fmu_build import _renamed
+    from stretcher_fmi.errors import SimulationError
+    src = "from .a import b\nfrom stretcher_fmi.x import y\ndef f():\n    from stretcher_fmi import z\n"
+    assert _renamed(src, "sfmi_Road_0123", tmp_path / "m.py") == (
+        "from .a import b\nfrom sfmi_Road_0123.x import y\ndef f():\n    from sfmi_Road_0123 import z\n")
+    with pytest.raises(SimulationError, match=r"m.py: imports stretcher_fmi in a form .*line 2"):
+        _renamed("import os\nimport stretcher_fmi.ports as p\n", "sfmi_Road_0123", tmp_path / "m.py")

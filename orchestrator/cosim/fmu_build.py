@@ -187,8 +187,8 @@ def bundle_name(model_identifier: str, source_hash: str) -> str:
 
 
 def absolute_self_imports(source: str, package: str = "stretcher_fmi") -> list[str]:
-    """Lines of a module that import `package` by its absolute name (a bundled copy must
-    import itself relatively: the absolute name is another package in the host)."""
+    """Lines of a module that import `package` by its absolute name (in a bundled copy that
+    name is another package in the host, or none)."""
     import ast
     found = []
     for node in ast.walk(ast.parse(source)):
@@ -203,27 +203,32 @@ def absolute_self_imports(source: str, package: str = "stretcher_fmi") -> list[s
     return found
 
 
-def _bundle(script: Path, tmp: Path, package: str) -> tuple[Path, Path]:
-    """Copy the physics as `package` and the script, its imports of stretcher_fmi renamed,
-    as `<package>_fmu.py` into tmp; return (script copy, package folder)."""
+def _renamed(source: str, package: str, where: Path) -> str:
+    """source with ``from stretcher_fmi[.x] import ...`` turned into ``from <package>...``;
+    any other import of stretcher_fmi by its absolute name is refused (the name is another
+    package in the host, or none)."""
     import re
-    pkg = tmp / package
-    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns(*EXCLUDED_SUBPACKAGES, "*.pyc"))
-    for module in sorted(pkg.rglob("*.py")):
-        bad = absolute_self_imports(module.read_text())
-        if bad:
-            raise SimulationError(f"{PACKAGE_DIR / module.relative_to(pkg)}: imports stretcher_fmi by "
-                                  f"its absolute name ({', '.join(bad)}); an FMU's copy must import "
-                                  f"itself relatively (from .x import y)", call="build")
-    text = re.sub(r"^(\s*(?:from|import)\s+)stretcher_fmi\b", rf"\g<1>{package}",
-                  script.read_text(), flags=re.MULTILINE)
+    text = re.sub(r"^(\s*from\s+)stretcher_fmi\b", rf"\g<1>{package}", source, flags=re.MULTILINE)
     bad = absolute_self_imports(text)
     if bad:
-        raise SimulationError(f"{script}: stretcher_fmi imported in a form the build cannot "
-                              f"rename ({', '.join(bad)}); use 'from stretcher_fmi.x import y'",
-                              call="build")
+        raise SimulationError(f"{where}: imports stretcher_fmi in a form the build cannot rename "
+                              f"({', '.join(bad)}); use 'from .x import y' (or 'from "
+                              f"stretcher_fmi.x import y')", call="build")
+    return text
+
+
+def _bundle(script: Path, tmp: Path, package: str) -> tuple[Path, Path]:
+    """Copy the physics as `package` and the script as `<package>_fmu.py` into tmp, their
+    imports of stretcher_fmi renamed; return (script copy, package folder)."""
+    pkg = tmp / package
+    shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns(*EXCLUDED_SUBPACKAGES, "*.pyc"))
+    for module in sorted(pkg.rglob("*.py")):  # the physics imports itself relatively: unchanged
+        text = module.read_text()
+        renamed = _renamed(text, package, PACKAGE_DIR / module.relative_to(pkg))
+        if renamed != text:
+            module.write_text(renamed)
     copy = tmp / f"{package}_fmu.py"
-    copy.write_text(text)
+    copy.write_text(_renamed(script.read_text(), package, script))
     return copy, pkg
 
 
