@@ -159,14 +159,15 @@ def test_compare_names_any_case_shows_deck_heave_and_the_driven_speed(tmp_path, 
     assert list(rep["variants"]) == ["Damped", "SelfLevelling"]
     assert rep["scenario"]["speed_kmh"] == 60.0  # the asphalt preset's (was null)
     h = rep["variants"]["Damped"]["deck_heave"]
-    # 115 kg on 4 × 2737 N/m and 4 × 2605 N s/m: 1.55 Hz, ζ 4.64
+    # 115 kg on 4 × 2737 N/m and the thesis's 2605 N s/m for the support: 1.55 Hz, ζ 1.16
     assert h["natural_frequency_hz"] == pytest.approx((4 * 2737 / 115) ** 0.5 / (2 * 3.141592653589793), rel=1e-6)
-    assert h["damping_ratio"] == pytest.approx(4 * 2605 / (2 * (4 * 2737 * 115) ** 0.5), rel=1e-6)
+    assert h["damping_ratio"] == pytest.approx(2605 / (2 * (4 * 2737 * 115) ** 0.5), rel=1e-6)
     assert "static mm  f_n Hz  zeta" in p.stdout.splitlines()[0]
     row = next(x for x in p.stdout.splitlines() if x.startswith("Damped")).split()
-    assert row[5:8] == ["103", "1.553", "4.643"]  # static mm, f_n, zeta
+    assert row[5:8] == ["103", "1.553", "1.161"]  # static mm, f_n, zeta
     note = next(x for x in p.stdout.splitlines() if "damped optimum" in x)
-    assert "read per mount: 103 mm static sag" in note and "zeta ≈ 4.6" in note
+    assert "for the whole support, 651.25 per mount): 103 mm static sag" in note
+    assert "zeta ≈ 1.16" in note
     assert any(n.startswith("Damped = the thesis's damped optimum") for n in rep["notes"])
 
 
@@ -187,8 +188,9 @@ def test_params_calls_the_damped_default_what_it_is(fmu_paths):
     p = run_cli("params", "--isolator", "damped")
     assert p.returncode == 0, p.stderr
     note = p.stdout.strip().splitlines()[-1]
-    assert note.startswith("note: Damped = the thesis's damped optimum (K = 2737 N/m, C = 2605")
-    assert "103 mm static sag" in note and "heavily overdamped" in note
+    assert note.startswith("note: Damped = the thesis's damped optimum (K = 2737 N/m per mount, "
+                           "C = 2605 N s/m for the whole support, 651.25 per mount)")
+    assert "103 mm static sag" in note and "reproduces the thesis's 32.53 / 34.26 % best" in note
     rows = {r["name"]: r for r in json.loads(run_cli("params", "--isolator", "Damped", "--json").stdout)
             if r["instance"] == "Isolator"}
     assert rows["kz"]["note"] == rows["cz"]["note"] == note[len("note: "):]

@@ -67,10 +67,12 @@ def test_rig_resolves_the_sharp_resonance_of_issue_14(tmp_path, fmu_paths):
 
 
 def test_rig_over_damped_mount_reports_no_resonance(tmp_path, fmu_paths):
-    """The thesis optimum (ζ = 4.6) peaks at 1.010: no resonance; isolation where |T| < 0.98
-    (the closed form's 3.66 Hz; |T| = 1 at r = √2, 2.20 Hz, where it only starts)."""
+    """The thesis optimum read per mount (ζ = 4.6) peaks at 1.010: no resonance; isolation
+    where |T| < 0.98 (the closed form's 3.66 Hz; |T| = 1 at r = √2, 2.20 Hz, where it only
+    starts)."""
     out = tmp_path / "od"
     p = run_cli("rig", "--isolator", "Damped", "--set", "Occupant.patient_model=0",
+                "--set", "Isolator.cz=2605",
                 "--freqs", "0.5:20:8", "--jobs", "2", "--no-plots", "--out", str(out))
     assert p.returncode == 0, p.stderr
     k, c = 4 * 2737.0, 4 * 2605.0

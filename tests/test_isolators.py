@@ -223,7 +223,7 @@ def test_two_stage_isolator_static_in_stage_two():
 # ---- dampers --------------------------------------------------------------------------
 
 def test_linear_damper_force_is_c_times_v():
-    c = Damped()
+    c = Damped(cz=2605.0)
     for v in (-0.3, 0.05, 0.2):
         out = c.output_map(0.0, [], top(1, "z", v, vel=True))
         assert fz(out) - STATIC_LOAD == pytest.approx(-2605.0 * v, rel=1e-12)
@@ -316,7 +316,7 @@ def test_softening_law_is_monotonic_and_saturates():
 
 
 def test_linear_axes_are_adams_bushings():
-    c = Damped(kx=1500.0, cx=40.0, ky=900.0, cy=25.0, rebound_factor=1.0)
+    c = Damped(kx=1500.0, cx=40.0, ky=900.0, cy=25.0, cz=2605.0, rebound_factor=1.0)
     u = [0.0] * 48
     u[NI:NI + 6] = [0.004, -0.003, 0.002, 0.1, 0.2, -0.05]
     u[0:6] = [0.001, 0.001, -0.001, 0.02, -0.1, 0.05]  # the floor end moves too

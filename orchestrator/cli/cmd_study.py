@@ -31,7 +31,7 @@ def main(args) -> int:
     from ..studies.thesis import run_thesis_study
     from ..studies.thesis_report import write_report
     out = ResultFolder(args.out, "study").claim().path
-    bar = tqdm(total=10, desc="study", unit="step", file=sys.stderr, leave=False,
+    bar = tqdm(total=14, desc="study", unit="step", file=sys.stderr, leave=False,
                disable=args.json or not sys.stderr.isatty())
 
     def progress(msg):

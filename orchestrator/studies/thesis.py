@@ -13,7 +13,13 @@ Steps (the thesis's order; each is an ``optimize`` run on a screen, see below):
 6. issue 9's QuasiZeroStiffness (within 30 mm) and SelfLevelling (levelled height);
 7. shock study of the finalists with ``shock_study`` (the `shock` command's definitions:
    50 mm half-sine bump, 0.5 m long, 30 km/h): peak accelerations, shock efficiency, peak
-   relative displacement, settling time, limiter contacts.
+   relative displacement, settling time, limiter contacts;
+8. the thesis, number by number (issue 19): its figures beside ours (thesis_report), the
+   readings of what it leaves open driven side by side (``READINGS``: K and C per mount or in
+   total, the two-stage arrangement and damper, the shock efficiency's definition), its own
+   optimisations re-run in our model (K and C of the damped scheme on gravel, C at its K, the
+   two-stage stiffnesses on gravel) and a one-at-a-time sensitivity of our assumed
+   parameters (``SENSITIVITY``, on the linear screen).
 
 A single objective is the WORSE of the two roads' η (a design must meet 30 % on both).
 Screens: the linearised chain (``screen.linear_signals``) for the linear and piecewise-
@@ -40,25 +46,79 @@ THESIS = {
 }
 TARGET = 30.0
 LIMIT_MM = 30.0
+C_TOTAL = THESIS["damped"]["cz"] / 4.0  # the thesis's C for the whole support, per mount
+
+# Readings of what the thesis leaves open (issue 19): each is driven through the FMU chain and
+# the one closest to the thesis's own figures is the variant's default (marked "default").
+# (group, label, variant, design); arrangements 2 and 4 behave as 1 and 3 under the patient's
+# weight (a mount never extends past its free length), so they are not driven again.
+READINGS = (
+    ("damped", "K per mount, C total (default)", "Damped",
+     {"Isolator.kz": THESIS["damped"]["kz"], "Isolator.cz": C_TOTAL}),
+    ("damped", "K and C per mount", "Damped",
+     {"Isolator.kz": THESIS["damped"]["kz"], "Isolator.cz": THESIS["damped"]["cz"]}),
+    ("damped", "K and C total", "Damped",
+     {"Isolator.kz": THESIS["damped"]["kz"] / 4.0, "Isolator.cz": C_TOTAL}),
+    ("damped", "K total, C per mount", "Damped",
+     {"Isolator.kz": THESIS["damped"]["kz"] / 4.0, "Isolator.cz": THESIS["damped"]["cz"]}),
+    ("two_stage", "parallel (1), damper C total (default)", "TwoStage",
+     {"Isolator.kz": THESIS["two_stage"]["kz"], "Isolator.k2": THESIS["two_stage"]["k2"],
+      "Isolator.arrangement": 1, "Isolator.cz": C_TOTAL}),
+    ("two_stage", "parallel (1), damper C per mount", "TwoStage",
+     {"Isolator.kz": THESIS["two_stage"]["kz"], "Isolator.k2": THESIS["two_stage"]["k2"],
+      "Isolator.arrangement": 1, "Isolator.cz": THESIS["damped"]["cz"]}),
+    ("two_stage", "parallel (1), no damper (the rope's own 150 N s/m)", "TwoStage",
+     {"Isolator.kz": THESIS["two_stage"]["kz"], "Isolator.k2": THESIS["two_stage"]["k2"],
+      "Isolator.arrangement": 1, "Isolator.cz": 150.0}),
+    ("two_stage", "series (3), damper C total", "TwoStage",
+     {"Isolator.kz": THESIS["two_stage"]["kz"], "Isolator.k2": THESIS["two_stage"]["k2"],
+      "Isolator.arrangement": 3, "Isolator.cz": C_TOTAL}),
+)
+DAMPED_DEFAULT = READINGS[0][3]
+TWO_STAGE_DEFAULT = READINGS[4][3]
+
+# One-at-a-time changes of our assumed parameters (issue 19 item 3), each from the defaults;
+# a per-road dict applies to that road only (the roads are presets of class and speed).
+SENSITIVITY = (
+    ("vehicle: sprung mass 2700 -> 3500 kg", {"Vehicle.sprung_mass": 3500.0}),
+    ("vehicle: suspension stiffness +30 %", {"Vehicle.k_front": 91e3, "Vehicle.k_rear": 130e3}),
+    ("vehicle: suspension damping -30 %", {"Vehicle.c_front": 3150.0, "Vehicle.c_rear": 3850.0}),
+    ("vehicle: stretcher 0.5 m further back (x = -1.7 m, over the rear axle)",
+     {"Vehicle.stretcher_x": -1.7}),
+    ("road: one class rougher (gravel D, asphalt C)",
+     {"gravel": {"Road.road_class": 4}, "asphalt": {"Road.road_class": 3}}),
+    ("road: speed -25 % (30 / 45 km/h)",
+     {"gravel": {"Road.speed_kmh": 30.0}, "asphalt": {"Road.speed_kmh": 45.0}}),
+    ("road: independent tracks (coherence 0)", {"Road.coherence_param": 0.0}),
+    ("road: nearly coherent tracks (coherence 100)", {"Road.coherence_param": 100.0}),
+    ("patient: rigid mass on the deck", {"Occupant.patient_model": 0}),
+    ("deck mass 40 -> 20 kg", {"Occupant.deck_mass": 20.0}),
+    ("deck mass 40 -> 60 kg", {"Occupant.deck_mass": 60.0}),
+)
+SENSITIVITY_DESIGNS = (("baseline WireRope", "WireRope", {}),
+                       ("thesis damped design", "Damped", DAMPED_DEFAULT),
+                       ("thesis two-stage design", "TwoStage", TWO_STAGE_DEFAULT))
 
 
 def damped_optimum_note(params: dict, heave: dict | None = None) -> str | None:
-    """What the Damped isolator with its default K, C is: the thesis's damped optimum read
-    per mount, with the static sag and damping ratio that reading gives (computed from the
-    parameters the run sets); None when kz or cz differ from the thesis's values."""
+    """What the Damped isolator with its default K, C is: the thesis's damped optimum, K per
+    mount and C for the whole support (READINGS), with the static sag and damping ratio that
+    gives (computed from the parameters the run sets); None when kz or cz differ from it."""
     from stretcher_fmi.isolators import VARIANTS
 
     from .screen import deck_heave
     iso = VARIANTS["Damped"](**params["Isolator"])
     k, c = THESIS["damped"]["kz"], THESIS["damped"]["cz"]
-    if (iso.p["kz"], iso.p["cz"]) != (k, c):
+    if (iso.p["kz"], iso.p["cz"]) != (k, C_TOTAL):
         return None
     heave = heave or deck_heave(params, "Damped")
-    return (f"Damped = the thesis's damped optimum (K = {k:g} N/m, C = {c:g} N s/m) read per "
-            f"mount: {1e3 * max(iso.static_sag()):.0f} mm static sag, f_n "
-            f"{heave['natural_frequency_hz']:.2f} Hz, zeta ≈ {heave['damping_ratio']:.1f} — "
-            f"heavily overdamped (the damper nearly locks the mount); whether the thesis's K, C "
-            f"are per mount or for the whole support is an open question of its reading")
+    return (f"Damped = the thesis's damped optimum (K = {k:g} N/m per mount, C = {c:g} N s/m "
+            f"for the whole support, {C_TOTAL:g} per mount): {1e3 * max(iso.static_sag()):.0f} "
+            f"mm static sag, f_n {heave['natural_frequency_hz']:.2f} Hz, zeta ≈ "
+            f"{heave['damping_ratio']:.2f} — the reading that reproduces the thesis's 32.53 / "
+            f"34.26 % best (C per mount gives zeta ≈ 4.6, the damper locks the mount)")
+
+
 MAP_LIMIT_MM = 300.0
 ROADS = ("gravel", "asphalt")
 
@@ -131,6 +191,7 @@ class ThesisStudy:
         self.progress = progress or (lambda msg: None)
         self.runs: dict[str, dict] = {}
         self.finalists: list[dict] = []
+        self.reoptimised: dict[str, dict | None] = {}
 
     # ---- building blocks ----------------------------------------------------------------
     def _opt(self, name, variant, variables, objectives, limit_mm, screen, nonlinear=False,
@@ -161,9 +222,7 @@ class ThesisStudy:
                         overrides=(("Isolator.splay", 1),))
         self._best_final(rep, "wire rope optimum", "wire_rope", "WireRope", LIMIT_MM,
                          (("Isolator.splay", 1),))
-        th = THESIS["damped"]
-        self._final("thesis damped design", "damped", "Damped",
-                    {"Isolator.kz": th["kz"], "Isolator.cz": th["cz"]})
+        self._final("thesis damped design", "damped", "Damped", dict(DAMPED_DEFAULT))
         rep = self._opt("damped", "Damped", DAMPED_VARS, MAP_OBJECTIVES, MAP_LIMIT_MM, "linear")
         self._best_final(rep, "damped optimum (no static limit)", "damped", "Damped", MAP_LIMIT_MM)
         self._best_final(rep, "damped best within 30 mm", "damped", "Damped", LIMIT_MM)
@@ -175,9 +234,7 @@ class ThesisStudy:
             s, _ = env[int(round((len(env) - 1) * (k + 0.5) / self.b.front_picks))]
             e = best_within(rep, s)
             self._final(f"damped front point {k + 1}", "damped", "Damped", e["design"], e)
-        th = THESIS["two_stage"]
-        self._final("thesis two-stage design", "two_stage", "TwoStage",
-                    {"Isolator.kz": th["kz"], "Isolator.k2": th["k2"]})
+        self._final("thesis two-stage design", "two_stage", "TwoStage", dict(TWO_STAGE_DEFAULT))
         for arr in (1, 2, 3, 4):
             ov = (("Isolator.arrangement", arr),)
             rep = self._opt(f"two_stage_{arr}", "TwoStage", TWO_STAGE_VARS, MAP_OBJECTIVES,
@@ -201,9 +258,63 @@ class ThesisStudy:
                             e["design"], e)
         rep = self._opt("self_levelling", "SelfLevelling", SL_VARS, "efficiency", LIMIT_MM, "linear")
         self._best_final(rep, "self-levelling best", "issue9", "SelfLevelling", LIMIT_MM)
+        self._thesis_optimisations()
+        for group, label, variant, design in READINGS:
+            self._final(f"reading: {label}", "readings", variant, dict(design))
         self._verify()
+        self.progress("shock on the table and sensitivity of our assumptions")
+        table = self.ex.map(shock_task, [("TwoStage", dict(TWO_STAGE_DEFAULT), "table")])[0]
         return {"budget": self.b.__dict__, "seed": self.seed, "thesis": THESIS,
-                "executor": self.ex.describe(), "runs": self.runs, "finalists": self.finalists}
+                "executor": self.ex.describe(), "runs": self.runs, "finalists": self.finalists,
+                "readings": [{"group": g, "label": lab, "variant": v, "design": d}
+                             for g, lab, v, d in READINGS],
+                "reoptimised": self.reoptimised, "shock_table_two_stage": table,
+                "sensitivity": self._sensitivity()}
+
+    def _thesis_optimisations(self) -> None:
+        """The thesis's own optimisations in our model: K and C of the damped scheme on gravel,
+        C at the thesis's K, the two-stage stiffnesses (default arrangement and damper) on
+        gravel; single objective η gravel, static deflection up to the 300 mm map."""
+        for name, variant, variables, overrides, label in (
+                ("damped_gravel", "Damped", DAMPED_VARS, (), "our damped optimum on gravel (K, C)"),
+                ("damped_c_at_thesis_k", "Damped", DAMPED_VARS[1:],
+                 (("Isolator.kz", THESIS["damped"]["kz"]),), "our C at the thesis's K on gravel"),
+                ("two_stage_gravel", "TwoStage", TWO_STAGE_VARS[:2], (),
+                 "our two-stage optimum on gravel (k1, k2)")):
+            rep = self._opt(name, variant, variables, "efficiency-gravel", MAP_LIMIT_MM, "linear",
+                            overrides=overrides)
+            cand = archive(rep)
+            best = max(cand, key=lambda x: x["efficiency-gravel"]) if cand else None
+            self.reoptimised[name] = None if best is None else {
+                "label": label, "variant": variant, "design": {**dict(overrides), **best["design"]},
+                "static_mm": best["static_mm"], "eta_gravel": best["efficiency-gravel"],
+                "eta_asphalt": best["efficiency-asphalt"], "screen": "linear",
+                "budget": f"{self.b.pop} x {self.b.gens}, {self.b.duration:g} s"}
+
+    def _sensitivity(self) -> dict:
+        """η of SENSITIVITY_DESIGNS on each road, the defaults and each one-at-a-time change,
+        on the linear screen (the monolithic one where a mount leaves its linear range)."""
+        cases = [("defaults", {})] + list(SENSITIVITY)
+        items, keys = [], []
+        for case, change in cases:
+            for label, variant, design in SENSITIVITY_DESIGNS:
+                for road in ROADS:
+                    ov = change.get(road, {}) if road in change else {
+                        k: v for k, v in change.items() if k not in ROADS}
+                    ov = dict(ov)
+                    speed = ov.pop("Road.speed_kmh", None)
+                    spec = EvalSpec(isolator=variant, roads=(road,), duration=self.b.duration,
+                                    backend="linear", overrides=tuple(ov.items()),
+                                    speed_kmh=speed)
+                    items.append((dict(design), spec))
+                    keys.append((case, label, road))
+        out = {"backend": "linear", "duration_s": self.b.duration,
+               "designs": [d[0] for d in SENSITIVITY_DESIGNS], "cases": [c for c, _ in cases],
+               "eta": {}}
+        for (case, label, road), res in zip(keys, self.ex.map(evaluate_task, items)):
+            eta = res["roads"][road]["efficiency_pct"] if res.get("ok") else None
+            out["eta"].setdefault(case, {}).setdefault(label, {})[road] = eta
+        return out
 
     def _best_final(self, rep, label, step, variant, limit, overrides=()):
         e = best_within(rep, limit)
@@ -213,18 +324,20 @@ class ThesisStudy:
         return e
 
     def _verify(self) -> None:
-        """Every finalist through the FMU chain on both roads, and its shock run; one batch."""
+        """Every finalist through the FMU chain on both roads, and its shock run (not the
+        readings': only the default designs' shock figures are compared); one batch."""
         self.progress(f"FMU runs of {len(self.finalists)} finalists")
         items = []
         for f in self.finalists:
             spec = EvalSpec(isolator=f["variant"], roads=ROADS, duration=self.b.duration,
                             backend="fmu")
             items.append((f["design"], spec))
-        shocks = [(f["variant"], f["design"]) for f in self.finalists]
         for f, res in zip(self.finalists, self.ex.map(evaluate_task, items)):
             f["fmu"] = res
         self.progress("shock study of the finalists")
-        for f, res in zip(self.finalists, self.ex.map(shock_task, shocks)):
+        bumped = [f for f in self.finalists if f["step"] != "readings"]
+        for f, res in zip(bumped, self.ex.map(shock_task, [(f["variant"], f["design"])
+                                                           for f in bumped])):
             f["shock"] = res
 
 
@@ -236,9 +349,9 @@ def shock_task(item, fmu_paths=None) -> dict:
 
     from .design_eval import fmu_step
     from .shock import ShockSpec, prepare, run_shock
-    variant, design = item
+    variant, design, base = (*item, "vehicle")[:3]
     try:
-        spec = ShockSpec(variants=[variant], overrides=dict(design))
+        spec = ShockSpec(variants=[variant], overrides=dict(design), base=base)
         spec.step = fmu_step(prepare(spec, variant)[2])
         res = run_shock(spec, variant)
     except (StretcherError, ArithmeticError, ValueError, RuntimeError) as exc:
@@ -258,5 +371,6 @@ def fmu_eta(f: dict, road: str) -> float:
     return r["roads"][road]["efficiency_pct"]
 
 
-__all__ = ["run_thesis_study", "ThesisStudy", "Budget", "FULL", "QUICK", "THESIS",
+__all__ = ["run_thesis_study", "ThesisStudy", "Budget", "FULL", "QUICK", "THESIS", "READINGS",
+           "SENSITIVITY", "C_TOTAL",
            "best_within", "least_static_for", "envelope", "archive", "worst", "fmu_eta"]

@@ -8,12 +8,13 @@ thesis gives vertical values only). Defaults are per mount:
 - WireRope (assumed, no thesis value): kz = 30 kN/m, kx = ky = 20 kN/m, light damping
   (cz = 150, cx = cy = 100 N s/m, ζ ≈ 0.05–0.08 under 28.75 kg), softening on (r = 0.5,
   d_s = 30 mm), Bouc-Wen off.
-- Damped: the thesis optimum, K = 2737 N/m, C = 2605 N s/m, read as per-mount values (the
-  abstract names "the wire rope spring's vertical stiffness" and "the damper's coefficient",
-  not totals). Under 28.75 kg per mount that is ζ ≈ 4.6 (heavily over-damped) and 103 mm sag.
-- TwoStage: k1 = 11545.6 N/m, k2 = 30101.4 N/m (Chinese abstract; the English one prints
-  30141.4), gap 30 mm from the free position (assumed), damper cz = 2605 N s/m carried over
-  (the abstract groups the two-stage scheme with the damped ones).
+- Damped: the thesis optimum, K = 2737 N/m per mount (one wire rope bushing per mount) and
+  C = 2605 N s/m for the whole support, i.e. cz = 651.25 N s/m per mount: of the readings of
+  K and C (per mount or total) this one reproduces the thesis's 32.53 / 34.26 % best (the
+  evidence: fmus/isolator_damped/README.md). Under 28.75 kg per mount: 103 mm sag, ζ ≈ 1.16.
+- TwoStage: k1 = 11545.6 N/m, k2 = 30101.4 N/m per mount (Chinese abstract; the English one
+  prints 30141.4), gap 30 mm from the free position (assumed), the damped scheme's damper
+  carried over with the same reading, cz = 651.25 N s/m per mount.
 - SemiActive (assumed): a k1 = 11545.6 N/m rope with a skyhook damper 100–3000 N s/m whose
   valve follows its command with a 15 ms time constant (a measured MR damper's).
 """
@@ -179,7 +180,8 @@ class Damped(_RopeZ):
 
     NAME = "Damped"
     DESCRIPTION = "soft wire rope spring with a linear or bilinear hydraulic damper"
-    PARAMETERS = common_params(kz=2737.0, cz=2605.0) + (
+    # the thesis's C = 2605 N s/m is the whole support's: 2605 / 4 per mount (module docstring)
+    PARAMETERS = common_params(kz=2737.0, cz=651.25) + (
         Param("rebound_factor", 1.0, "", 0.1, 10.0,
               "damper coefficient in rebound / in compression (1 = linear damper)"),
     )
@@ -200,7 +202,7 @@ class TwoStage(IsolatorBase):
 
     NAME = "TwoStage"
     DESCRIPTION = "two-stage wire rope spring (four series/parallel arrangements) with damper"
-    PARAMETERS = common_params(kz=11545.6, cz=2605.0) + (
+    PARAMETERS = common_params(kz=11545.6, cz=651.25) + (
         Param("k2", 30101.4, "N/m", 0.0, 1e8, "stiffness of the second spring B"),
         Param("gap", 0.03, "m", 0.0, 1.0,
               "travel from the free position before the second stage engages"),
