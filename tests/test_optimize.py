@@ -176,9 +176,9 @@ def test_deck_heave_closed_forms():
         assert h["mass_kg"] == m
         return h["natural_frequency_hz"], h["damping_ratio"]
 
-    # the thesis's damped optimum read per mount: 1.55 Hz, ζ = 4.6
-    assert heave("Damped") == pytest.approx(expect(4 * 2737.0, 4 * 2605.0), rel=1e-6)
-    assert heave("Damped")[1] == pytest.approx(4.64, abs=0.01)
+    # the thesis's damped optimum, K per mount and C for the support: 1.55 Hz, ζ = 1.16
+    assert heave("Damped") == pytest.approx(expect(4 * 2737.0, 2605.0), rel=1e-6)
+    assert heave("Damped")[1] == pytest.approx(1.16, abs=0.01)
     # softening rope: tangent k·[r + (1 − r)(1 + (D/d_s)²)^(−3/2)] at the static sag D
     kz, r, ds, W = 30000.0, 0.5, 0.03, m * G / 4
     D = brentq(lambda d: kz * (r * d + (1 - r) * d / math.sqrt(1 + (d / ds) ** 2)) - W, 0, 1)
@@ -215,7 +215,7 @@ def test_fmu_step_resolves_the_fastest_coupled_mode(fmu_paths):
         run(sc, fmu_paths=fmu_paths)
     sc.step = 5e-4
     assert np.isfinite(run(sc, fmu_paths=fmu_paths).summary["deck"]["aw_z"])
-    # the Damped default (783 1/s) keeps the 1 ms step
+    # the Damped default (202 1/s; 783 1/s with the thesis's C per mount) keeps the 1 ms step
     _, params = prepare(Scenario(isolator="Damped", duration=1.0))
     assert stable_step(params, "Damped", 1e-3) == 1e-3
 

@@ -32,8 +32,10 @@ def test_archive_queries():
 
 def test_study_thesis_quick(tmp_path, fmu_paths):
     out = tmp_path / "study"
-    p = run_cli("study", "thesis", "--quick", "--jobs", "2", "--out", str(out), timeout=900)
+    p = run_cli("study", "thesis", "--quick", "--jobs", "2", "--out", str(out), "--json",
+                timeout=1200)
     assert p.returncode == 0, p.stderr
+    printed = json.loads(p.stdout)
     md = (out / "report.md").read_text()
     for heading in ("## 1. Baseline", "## 2. Wire-rope-only", "## 3. Spring + damper",
                     "## 4. Two-stage", "## 5. Semi-active", "## 6. Issue 9", "## 7. Shock",
@@ -44,13 +46,15 @@ def test_study_thesis_quick(tmp_path, fmu_paths):
         assert (out / png).stat().st_size > 10_000
     study = json.loads((out / "study.json").read_text())
     steps = {f["step"] for f in study["finalists"]}
-    assert steps == {"baseline", "wire_rope", "damped", "two_stage", "semi_active", "issue9"}
+    assert steps == {"baseline", "wire_rope", "damped", "two_stage", "semi_active", "issue9",
+                     "readings"}
     assert {f["variant"] for f in study["finalists"]} >= {
         "WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling"}
     # the shock table of the report holds each finalist's computed shock figures, and the
     # shock efficiency is the definition's (1 - peak deck / peak floor) of those peaks
     shock_rows = md.split("## 7. Shock")[1].split("\n## ")[0]
-    for f in study["finalists"]:
+    bumped = [f for f in study["finalists"] if f["step"] != "readings"]
+    for f in bumped:
         bm = f["shock"]
         assert bm["ok"], bm
         row = next(r for r in shock_rows.splitlines() if r.startswith(f"| {f['label']} "))
@@ -64,6 +68,7 @@ def test_study_thesis_quick(tmp_path, fmu_paths):
         assert r["ok"] and r["backend"] == "fmu", (f["label"], r["error"])
         assert set(r["roads"]) == {"gravel", "asphalt"}
         assert all(math.isfinite(x["efficiency_pct"]) for x in r["roads"].values())
+    for f in bumped:
         s = f["shock"]
         assert s["ok"], s["error"]
         assert s["shock_efficiency_pct"] == pytest.approx(
@@ -77,4 +82,81 @@ def test_study_thesis_quick(tmp_path, fmu_paths):
     thesis = next(f for f in study["finalists"] if f["label"] == "thesis damped design")
     g = 9.81 * (40 + 75) / 4
     assert thesis["fmu"]["static_mm"] == pytest.approx(g / 2737.0 * 1e3, rel=2e-3)  # W/K
-    assert set(study["checks"]) == {"least_static_for_30pct", "semi_active_vs_passive", "issue9"}
+    assert set(study["checks"]) == {"least_static_for_30pct", "semi_active_vs_passive", "issue9",
+                                    "thesis_comparison", "readings", "sensitivity",
+                                    "sensitivity_defaults"}
+    assert printed == study["checks"]  # --json prints the checks the report is built on
+    _thesis_table(md, study, printed)
+
+
+# issue 19 item 1: every quantitative statement of the thesis, in its order
+STATEMENTS = ["baseline_gravel", "baseline_asphalt", "baseline_amplifies_gravel", "model_error",
+              "damped_gravel", "damped_asphalt", "damped_static", "damped_optimum_k",
+              "damped_optimum_c", "two_stage_gravel", "two_stage_asphalt", "two_stage_stiffer",
+              "two_stage_optimum", "shock_original_peak", "shock_original_decay",
+              "shock_original_displacement", "shock_damped", "shock_two_stage_efficiency",
+              "shock_two_stage_displacement"]
+THESIS_FIGURES = {"damped_gravel": 32.53, "damped_asphalt": 34.26, "two_stage_gravel": 31.29,
+                  "two_stage_asphalt": 32.51, "shock_two_stage_efficiency": 68.69}
+
+
+def _thesis_table(md, study, checks):
+    """The side-by-side table (issue 19): one row per statement with thesis, ours, difference
+    and a one-line reason; the differences are ours − thesis of the FMU figures; the readings
+    put the defaults closest to the thesis; the sensitivity table is the linear physics'."""
+    rows = checks["thesis_comparison"]
+    assert [r["item"] for r in rows] == STATEMENTS
+    part = md.split("## The thesis, number by number")[1].split("\n### ")[0]
+    lines = [ln for ln in part.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
+    assert len(lines) == len(STATEMENTS)
+    for r, ln in zip(rows, lines):
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        assert cells == [r["statement"], r["thesis"], r["ours"], r["difference"], r["reason"]]
+        assert all(cells) and "\n" not in r["reason"]
+    by = {r["item"]: r for r in rows}
+    fin = {f["label"]: f for f in study["finalists"]}
+    for item, figure in THESIS_FIGURES.items():
+        assert by[item]["thesis"] == f"{figure} %"
+    for design, key in (("thesis damped design", "damped"), ("thesis two-stage design", "two_stage")):
+        for road in ("gravel", "asphalt"):
+            ours = fin[design]["fmu"]["roads"][road]["efficiency_pct"]
+            assert by[f"{key}_{road}"]["difference"] == f"{ours - THESIS_FIGURES[f'{key}_{road}']:+.1f} points"
+    bm = fin["thesis two-stage design"]["shock"]  # the patient's reading: 1 − peak pelvis / floor
+    eff = 100 * (1 - bm["peak_pelvis_acc"] / bm["peak_floor_acc"])
+    assert by["shock_two_stage_efficiency"]["difference"] == f"{eff - 68.69:+.1f} points"
+    assert by["damped_static"]["ours"].startswith(f"{9.81 * 115 / 4 / 2737 * 1e3:.0f} mm")
+    # readings: the Damped default (K per mount, C = 2605 / 4 per mount) is the damped reading
+    # closest to the thesis's 32.53 / 34.26 %, the distance an r.m.s. over the two roads
+    damped = [r for r in checks["readings"] if r["group"] == "damped"]
+    assert len(damped) == 4
+    for r in damped:
+        assert r["rms_error_points"] == pytest.approx(math.sqrt(
+            ((r["eta_gravel"] - 32.53) ** 2 + (r["eta_asphalt"] - 34.26) ** 2) / 2))
+    best = min(damped, key=lambda r: r["rms_error_points"])
+    assert best["design"] == {"Isolator.kz": 2737.0, "Isolator.cz": 2605.0 / 4}
+    assert {r["reading"] for r in checks["readings"] if r["group"] == "shock"} and len(
+        [r for r in checks["readings"] if r["group"] == "shock"]) == 3
+    # sensitivity: a linear isolator's η does not depend on the road's amplitude (class), the
+    # two-stage kink's does; every change of SENSITIVITY has a row
+    sen = {r["change"]: r for r in checks["sensitivity"]}
+    assert len(sen) == 11 and "patient: rigid mass on the deck" in sen
+    rough = sen["road: one class rougher (gravel D, asphalt C)"]
+    assert abs(rough["thesis damped design gravel"]) < 0.05
+    assert abs(rough["thesis damped design asphalt"]) < 0.05
+    assert abs(rough["thesis two-stage design gravel"]) > 0.5
+    assert "### Sensitivity of our assumptions" in md and "Moves each figure most" in md
+
+
+def test_thesis_damped_design_within_five_points_of_the_thesis(tmp_path, fmu_paths):
+    """Issue 19 item 4: the Damped default is the thesis's damped optimum read as K = 2737 N/m
+    per mount and C = 2605 N s/m for the four mounts; driven 60 s on each road (a shorter
+    drive's η scatters by several points) it is within 5 points of 32.53 % / 34.26 %."""
+    rows = {r["name"]: r["value"] for r in json.loads(
+        run_cli("params", "--isolator", "Damped", "--json").stdout) if r["instance"] == "Isolator"}
+    assert (rows["kz"], rows["cz"]) == (2737.0, 2605.0 / 4)
+    for road, thesis in (("gravel", 32.53), ("asphalt", 34.26)):
+        p = run_cli("run", "--isolator", "Damped", "--road", road, "--duration", "60",
+                    "--out", str(tmp_path / road), "--json")
+        assert p.returncode == 0, p.stderr
+        eta = json.loads(p.stdout)["isolation_efficiency_pct"]
+        assert abs(eta - thesis) < 5.0, (road, eta)

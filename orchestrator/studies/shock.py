@@ -3,7 +3,7 @@
 base "vehicle" (default): Road (road_type 1 bump / 2 pit, both tracks) -> Vehicle <->
 Isolator <-> Occupant, the default system. The obstacle starts BUMP_START = 1 m of travel
 after t = 0 (the run starts at rest on flat road); the run lasts until the rear axle has left
-it plus TAIL = 5 s, so the slowest default mode (the over-damped Damped isolator, ≈ 1 s) and
+it plus TAIL = 5 s, so a slow mode (a heavily over-damped isolator, ≈ 1 s at ζ ≈ 4.6) and
 the body bounce decay.
 
 base "table": a shock table, Road -> Isolator <-> Occupant with the obstacle profile driving
