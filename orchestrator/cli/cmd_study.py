@@ -12,15 +12,19 @@ def register(sub) -> None:
         "study", help="reproduce the thesis's design sequence and write a report",
         description="study thesis: baseline wire rope -> wire-rope optimisation -> spring + "
                     "damper K-C matching -> the four two-stage schemes -> semi-active -> "
-                    "QZS and self-levelling -> shock study of the finalists; writes report.md, "
-                    "study.json and PNG figures to --out, each figure beside the thesis's.")
+                    "QZS and self-levelling -> shock study of the finalists -> the thesis "
+                    "number by number (every quantitative statement beside ours with the "
+                    "reason for the difference, the readings it leaves open driven side by "
+                    "side, its optimisations re-run, a one-at-a-time sensitivity of our "
+                    "assumed parameters); writes report.md, study.json and PNG figures to "
+                    "--out.")
     p.add_argument("which", choices=["thesis"], help="the study to run")
     p.add_argument("--quick", action="store_true",
                    help="reduced budget (5 s drives, tiny populations): a few minutes")
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
     add_jobs_arguments(p, "local processes (default 1)",
                        scheduler="evaluate on a Dask distributed cluster")
-    add_output_arguments(p, json="print the checks as JSON")
+    add_output_arguments(p, json="print the checks (incl. the thesis table) as JSON")
     p.set_defaults(func=main)
 
 

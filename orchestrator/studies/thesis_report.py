@@ -17,6 +17,7 @@ from .thesis import (
     least_static_for,
 )
 
+MAPS = ("damped", "two_stage_1", "two_stage_2", "two_stage_3", "two_stage_4")  # η–static maps
 COLORS = {"WireRope": "tab:gray", "Damped": "tab:blue", "TwoStage": "tab:orange",
           "SemiActive": "tab:green", "QuasiZeroStiffness": "tab:purple",
           "SelfLevelling": "tab:brown"}
@@ -99,7 +100,7 @@ def _best_fmu(study, variants, limit=LIMIT_MM):
 def issue_checks(study: dict) -> dict:
     runs = study["runs"]
     out = {"least_static_for_30pct": {}}
-    for name in ("damped", "two_stage_1", "two_stage_2", "two_stage_3", "two_stage_4"):
+    for name in MAPS:
         if name in runs:
             e = least_static_for(runs[name])
             out["least_static_for_30pct"][name] = (
@@ -289,8 +290,8 @@ def fronts_chart(study: dict, path: Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(13, 5), sharey=True)
     for ax, road in zip(axes, ROADS):
         for name, rep in study["runs"].items():
-            if not name.startswith(("damped", "two_stage")):
-                continue
+            if name not in MAPS:
+                continue  # not the single-objective re-runs of the thesis's optimisations
             env = envelope(rep, road)
             if env:
                 ax.step([p[0] for p in env], [p[1] for p in env], where="post", label=name)
@@ -444,12 +445,14 @@ def comparison_rows(study: dict) -> list[dict]:
         f"{th['model_error_pct'][0]} % / {th['model_error_pct'][1]} %", "n/a", "–",
         "no measured axle or occupant signals: our components are tested against closed "
         "forms instead (docs/design.md)")
+    def eta_rows(key, f, reason):
+        for road in ROADS:
+            ref = th[key][f"eta_{road}"]
+            out[f"{key}_{road}"] = (f"{ref} %", f"{_f(eta(f, road))} %", _pts(eta(f, road), ref),
+                                    reason)
     d = th["damped"]
-    for road in ROADS:
-        out[f"damped_{road}"] = (
-            f"{d[f'eta_{road}']} %", f"{_f(eta(dam, road))} %", _pts(eta(dam, road), d[f"eta_{road}"]),
-            "C read as the whole support's (651 N s/m per mount, the best reading below); "
-            "vehicle and roads assumed (sensitivity table)")
+    eta_rows("damped", dam, "C read as the whole support's (651 N s/m per mount, the best "
+                            "reading below); vehicle and roads assumed (sensitivity table)")
     s = (dam or {}).get("fmu", {}).get("static_mm")
     out["damped_static"] = (
         "yes (hard to build)", f"{_f(s, '{:.0f}')} mm under the patient",
@@ -476,11 +479,8 @@ def comparison_rows(study: dict) -> list[dict]:
         f"η gravel over C alone at K = 2737 N/m per mount (GA {budget}); our vehicle and road "
         f"are assumed")
     t = th["two_stage"]
-    for road in ROADS:
-        out[f"two_stage_{road}"] = (
-            f"{t[f'eta_{road}']} %", f"{_f(eta(two, road))} %", _pts(eta(two, road), t[f"eta_{road}"]),
-            "stage one alone is 3.19 Hz under 28.75 kg: above our floor's dominant band no "
-            "damper gets it to 30 % (readings below)")
+    eta_rows("two_stage", two, "stage one alone is 3.19 Hz under 28.75 kg, in our floor's "
+                               "Wk-weighted band: no reading below reaches 30 %")
     k1, k2 = ((t_opt or {}).get("design", {}).get(f"Isolator.{n}") for n in ("kz", "k2"))
     ratio = None if k1 is None or k_ours is None else k1 / k_ours
     out["two_stage_stiffer"] = (
