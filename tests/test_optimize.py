@@ -176,9 +176,9 @@ def test_deck_heave_closed_forms():
         assert h["mass_kg"] == m
         return h["natural_frequency_hz"], h["damping_ratio"]
 
-    # the thesis's damped optimum read per mount: 1.55 Hz, ζ = 4.6
-    assert heave("Damped") == pytest.approx(expect(4 * 2737.0, 4 * 2605.0), rel=1e-6)
-    assert heave("Damped")[1] == pytest.approx(4.64, abs=0.01)
+    # the thesis's damped optimum, K per mount and C for the support: 1.55 Hz, ζ = 1.16
+    assert heave("Damped") == pytest.approx(expect(4 * 2737.0, 2605.0), rel=1e-6)
+    assert heave("Damped")[1] == pytest.approx(1.16, abs=0.01)
     # softening rope: tangent k·[r + (1 − r)(1 + (D/d_s)²)^(−3/2)] at the static sag D
     kz, r, ds, W = 30000.0, 0.5, 0.03, m * G / 4
     D = brentq(lambda d: kz * (r * d + (1 - r) * d / math.sqrt(1 + (d / ds) ** 2)) - W, 0, 1)

@@ -12,15 +12,19 @@ def register(sub) -> None:
         "study", help="reproduce the thesis's design sequence and write a report",
         description="study thesis: baseline wire rope -> wire-rope optimisation -> spring + "
                     "damper K-C matching -> the four two-stage schemes -> semi-active -> "
-                    "QZS and self-levelling -> shock study of the finalists; writes report.md, "
-                    "study.json and PNG figures to --out, each figure beside the thesis's.")
+                    "QZS and self-levelling -> shock study of the finalists -> the thesis "
+                    "number by number (every quantitative statement beside ours with the "
+                    "reason for the difference, the readings it leaves open driven side by "
+                    "side, its optimisations re-run, a one-at-a-time sensitivity of our "
+                    "assumed parameters); writes report.md, study.json and PNG figures to "
+                    "--out.")
     p.add_argument("which", choices=["thesis"], help="the study to run")
     p.add_argument("--quick", action="store_true",
                    help="reduced budget (5 s drives, tiny populations): a few minutes")
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
     add_jobs_arguments(p, "local processes (default 1)",
                        scheduler="evaluate on a Dask distributed cluster")
-    add_output_arguments(p, json="print the checks as JSON")
+    add_output_arguments(p, json="print the checks (incl. the thesis table) as JSON")
     p.set_defaults(func=main)
 
 
@@ -31,7 +35,7 @@ def main(args) -> int:
     from ..studies.thesis import run_thesis_study
     from ..studies.thesis_report import write_report
     out = ResultFolder(args.out, "study").claim().path
-    bar = tqdm(total=10, desc="study", unit="step", file=sys.stderr, leave=False,
+    bar = tqdm(total=14, desc="study", unit="step", file=sys.stderr, leave=False,
                disable=args.json or not sys.stderr.isatty())
 
     def progress(msg):
