@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from math import sqrt
 from dataclasses import replace
+from typing import NamedTuple
 
 from .. import ports
 from ..component import Component, Param, Port
@@ -176,14 +177,47 @@ def backbone(D, ka, kb, ids, p, ip):
     return -(ka * D + kb * D / (1.0 + (abs(D) * ids) ** p) ** ip)
 
 
+class Mount(NamedTuple):
+    """One active mount's constants, fixed by ``IsolatorBase.setup()``.
+
+    The hot loops unpack a record whole, by these names in this order (a plain tuple's
+    speed); tests/test_isolator_records.py holds every such unpacking to the field order.
+    """
+
+    j: int  # mount index 0..N-1: its state and limiter-contact slot
+    bi: int  # input index of base{j+1}_x; the floor end's y, z, vx, vy, vz follow
+    ti: int  # input index of top{j+1}_x (the deck end, same order)
+    W: float  # static vertical load (N)
+    ident: bool  # R is the identity: the rotation arithmetic is skipped
+    r00: float  # R = Rz(yaw)·Ry(pitch)·Rx(roll), local -> global, row by row
+    r01: float
+    r02: float
+    r10: float
+    r11: float
+    r12: float
+    r20: float
+    r21: float
+    r22: float
+    Dsx: float  # static local extension D_s along local x, y (m) ...
+    Dsy: float
+    Dsz: float  # ... and z, as the variant's _z_static gives it
+    gsx: float  # local elastic force at D_s (N), subtracted so that zero inputs give
+    gsy: float  # exactly the static force
+    gsz: float
+    sgx: float  # global static extension from the free reference (m): defl{i}_* at rest
+    sgy: float
+    sgz: float
+
+
 class IsolatorBase(Component):
-    """Four mounts between floor and deck; the variants define the local z law.
+    """Four mounts between floor and deck; the variants define the local force law.
 
     A variant implements ``_z_setup()`` (its local-z constants from self.p),
-    ``_z_static(j, tz) -> (D_s, D_u)`` (static local z extension carrying the local z force
-    tz, and the free reference from which the reported deflection counts) and, unless it
-    replaces ``output_map``, ``_fz(j, m, lz, wz, x, u)`` (local z force minus its static
-    value).
+    ``_z_static(j, tz) -> (D_s, D_u, g_s)`` (static local z extension carrying the local z
+    force tz, the free reference from which the reported deflection counts, and the local z
+    elastic force at D_s that its law subtracts; 0 if it needs none) and, unless it replaces
+    ``_local_force``, ``_fz(m, lz, wz, x, u)`` (local z force minus its static value for the
+    ``Mount`` m).
     Local x and y are wire rope springs: ``backbone`` with kx/ky and the softening parameters,
     plus viscous cx/cy.
     """
@@ -212,6 +246,8 @@ class IsolatorBase(Component):
         pitch, yaw = math.radians(p["orient_pitch"]), math.radians(p["orient_yaw"])
         self._gxf = self._bb_fn(*self._kab["x"])
         self._gyf = self._bb_fn(*self._kab["y"])
+        self._xy = (self._soft, self._gxf, self._gyf, self._kab["x"][0], self._kab["y"][0],
+                    p["cx"], p["cy"])
         self._mounts, self._idle, self._static = [], [], []
         self._is_active = [bool(p[f"mount{j + 1}_active"]) for j in range(N)]
         for j in range(N):
@@ -237,12 +273,12 @@ class IsolatorBase(Component):
                     D = 0.0
                 Ds.append(D)
                 gs.append(g(D))
-            Dz, Du = self._z_static(j, t[2])
+            Dz, Du, gz = self._z_static(j, t[2])
             loc = (Ds[0], Ds[1], Dz - Du)  # static extension from the free reference
             sg = tuple(R[r][0] * loc[0] + R[r][1] * loc[1] + R[r][2] * loc[2] for r in range(3))
             self._static.append(sg)
-            self._mounts.append((j, bi, ti, W, ident, *R[0], *R[1], *R[2],
-                                 Ds[0], Ds[1], Dz, gs[0], gs[1], *sg))
+            self._mounts.append(Mount(j, bi, ti, W, ident, *R[0], *R[1], *R[2],
+                                      Ds[0], Ds[1], Dz, gs[0], gs[1], gz, *sg))
         self._active_x = self._active_states()
 
     def _bb_fn(self, ka, kb):
@@ -277,16 +313,39 @@ class IsolatorBase(Component):
 
     # ---- per step --------------------------------------------------------------------
     def output_map(self, t, x, u):
-        soft, gxf, gyf = self._soft, self._gxf, self._gyf
-        kx, ky = self._kab["x"][0], self._kab["y"][0]
-        cx, cy = self.p["cx"], self.p["cy"]
+        """Outputs at time t for states x and inputs u: the output law of every variant.
+
+        Per active mount (``Mount`` m), with d = top − base and v its rate (global axes):
+
+            l = Rᵀ·d,  l̇ = Rᵀ·v                     local extension and its rate
+            f = _local_force(m, l, l̇, x, u)          local force on the deck minus its static
+            force = (0, 0, W) + R·f, plus limiter_force(d_z, v_z) on z while |d_z| > clearance
+            defl = (sgx, sgy, sgz) + d,   contact = 1 while the limiter acts
+
+        Absent mounts carry no force and report their free relative motion. WireRope replaces
+        this by an unrolled copy, held bit-equal to it by tests/test_isolator_records.py.
+
+        Parameters
+        ----------
+        t : float
+            Time (s); the law does not depend on it.
+        x : list of float
+            States, in STATES order.
+        u : list of float
+            Inputs, in INPUTS order.
+
+        Returns
+        -------
+        list of float
+            ``force{i}_x/y/z`` (N), ``defl{i}_x/y/z`` (m), ``limiter{i}_contact``, i = 1..N.
+        """
         lim = self._lim
         clr = lim[0] if lim else 0.0
-        fz = self._fz
+        law = self._local_force
         fo, do, co = [], [], [0.0] * N
         for m in self._mounts:
             (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-             Dsx, Dsy, _, gsx, gsy, sgx, sgy, sgz) = m
+             _Dsx, _Dsy, _Dsz, _gsx, _gsy, _gsz, sgx, sgy, sgz) = m
             dx = u[ti] - u[bi]
             dy = u[ti + 1] - u[bi + 1]
             dz = u[ti + 2] - u[bi + 2]
@@ -305,13 +364,7 @@ class IsolatorBase(Component):
                 wx = r00 * vx + r10 * vy + r20 * vz
                 wy = r01 * vx + r11 * vy + r21 * vz
                 wz = r02 * vx + r12 * vy + r22 * vz
-            if soft:
-                ex = gxf(Dsx + lx) - gsx - cx * wx
-                ey = gyf(Dsy + ly) - gsy - cy * wy
-            else:
-                ex = 0.0 - kx * lx - cx * wx  # 0.0 first: +0.0 rather than -0.0 at rest
-                ey = 0.0 - ky * ly - cy * wy
-            ez = fz(j, m, lz, wz, x, u)
+            ex, ey, ez = law(m, lx, ly, lz, wx, wy, wz, x, u)
             if ident:
                 fo += (ex, ey, ez + W)
             else:
@@ -324,6 +377,20 @@ class IsolatorBase(Component):
         if self._idle:
             return self._with_idle(fo, do, co, u)
         return fo + do + co
+
+    def _local_force(self, m, lx, ly, lz, wx, wy, wz, x, u):
+        """Local force on the deck minus its static value, (f_x, f_y, f_z), of mount m at
+        local extension l and rate l̇: x and y wire rope springs, S(D_s + l) − S(D_s) − c·l̇
+        when softening, −k·l − c·l̇ when linear (no static term to cancel); z the variant's
+        ``_fz``."""
+        soft, gxf, gyf, kx, ky, cx, cy = self._xy
+        if soft:
+            ex = gxf(m.Dsx + lx) - m.gsx - cx * wx
+            ey = gyf(m.Dsy + ly) - m.gsy - cy * wy
+        else:
+            ex = 0.0 - kx * lx - cx * wx  # 0.0 first: +0.0 rather than -0.0 at rest
+            ey = 0.0 - ky * ly - cy * wy
+        return ex, ey, self._fz(m, lz, wz, x, u)
 
     def _with_idle(self, fo, do, co, u):
         """Put absent mounts (no force, free relative motion) back in their places."""

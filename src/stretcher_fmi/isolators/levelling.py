@@ -57,7 +57,7 @@ class SelfLevelling(IsolatorBase):
             self._problem("level_stroke", f"= {stroke:g} m cannot hold mount {j + 1}: its load "
                                           f"{tz:g} N needs an actuator extension {s0:g} m")
         self._s0[j] = s0
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
 
     def _active_states(self):
         return not self.p["level_frozen"]
@@ -68,20 +68,20 @@ class SelfLevelling(IsolatorBase):
             return 0.0
         return levelling_rate(lz, self._s0[j] + xj, tau, rate, stroke)
 
-    def _fz(self, j, m, lz, wz, x, u):
+    def _fz(self, m, lz, wz, x, u):
         kz, cz = self._lv[0], self._lv[1]
-        xj = x[j]
-        return -kz * (lz - xj) - cz * (wz - self._rate(j, lz, xj))
+        xj = x[m.j]
+        return -kz * (lz - xj) - cz * (wz - self._rate(m.j, lz, xj))
 
     def derivatives(self, t, x, u):
         dxdt = [0.0] * N
         for m in self._mounts:
-            j, bi, ti = m[0], m[1], m[2]
+            j, bi, ti = m.j, m.bi, m.ti
             dz = u[ti + 2] - u[bi + 2]
-            if m[4]:
+            if m.ident:
                 lz = dz
             else:
-                lz = m[7] * (u[ti] - u[bi]) + m[10] * (u[ti + 1] - u[bi + 1]) + m[13] * dz
+                lz = m.r02 * (u[ti] - u[bi]) + m.r12 * (u[ti + 1] - u[bi + 1]) + m.r22 * dz
             dxdt[j] = self._rate(j, lz, x[j])
         return dxdt
 

@@ -65,8 +65,7 @@ class QuasiZeroStiffness(IsolatorBase):
             self._problem("kz", "must be > 0 for the QZS vertical spring")
         self._q = (kv, kh, a, L0)
         self._P = p["qzs_design_load"]
-        self._zD = [0.0] * N
-        self._zg = [0.0] * N
+        self._zD = [0.0] * N  # per mount incl. absent ones, for the design figures
 
     def _g(self, D):
         kv, kh, a, L0 = self._q
@@ -81,12 +80,11 @@ class QuasiZeroStiffness(IsolatorBase):
             D, Du = 0.0, 0.0
         self._zD[j] = D
         kv, kh, a, L0 = self._q
-        self._zg[j] = qzs_force(D, kv, kh, a, L0)
-        return D, Du
+        return D, Du, qzs_force(D, kv, kh, a, L0)
 
-    def _fz(self, j, m, lz, wz, x, u):
+    def _fz(self, m, lz, wz, x, u):
         kv, kh, a, L0 = self._q
-        return qzs_force(self._zD[j] + lz, kv, kh, a, L0) - self._zg[j] - self.p["cz"] * wz
+        return qzs_force(m.Dsz + lz, kv, kh, a, L0) - m.gsz - self.p["cz"] * wz
 
     # ---- design figures --------------------------------------------------------------
     def dynamic_stiffness(self) -> float:

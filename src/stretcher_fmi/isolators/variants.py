@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from math import sqrt
+from typing import NamedTuple
 
 from ..component import Param, State
 from .base import N, IsolatorBase, common_params, solve_decreasing
@@ -32,8 +33,6 @@ class _RopeZ(IsolatorBase):
     """Local z is a wire rope backbone (kz, softening) with viscous cz."""
 
     def _z_setup(self):
-        self._zD = [0.0] * N
-        self._zg = [0.0] * N
         ka, kb = self._kab["z"]
         self._gz = self._bb_fn(ka, kb)
 
@@ -44,8 +43,34 @@ class _RopeZ(IsolatorBase):
             self._problem("kz", f"gives no static deflection of mount {j + 1} under {tz:g} N "
                                 f"(softening saturates below the load?)")
             D = 0.0
-        self._zD[j], self._zg[j] = D, self._gz(D)
-        return D, 0.0
+        return D, 0.0, self._gz(D)
+
+
+class _RopeConstants(NamedTuple):
+    """WireRope's per-step constants, fixed by its setup(), unpacked whole by the fast path."""
+
+    soft: bool  # softening backbone (soft_ratio < 1)
+    p2: bool  # ... with p = 2: one square root instead of two powers
+    ids: float  # 1/d_s
+    ids2: float  # 1/d_s²
+    p: float  # softening sharpness p and its inverse
+    ip: float
+    kax: float  # backbone ka = r·k, kb = (1 − r)·k per local axis (ka = k when linear)
+    kbx: float
+    kay: float
+    kby: float
+    kaz: float
+    kbz: float
+    cx: float  # viscous damping per local axis
+    cy: float
+    cz: float
+    bw: bool  # Bouc-Wen on
+    al: float  # its elastic fraction α (1 when off)
+    hx: float  # (1 − α)·k per local axis
+    hy: float
+    hz: float
+    lim: tuple | None  # limiter_force's parameters, None when the limiter is off
+    clr: float  # limiter clearance (0 when off)
 
 
 class WireRope(_RopeZ):
@@ -75,25 +100,42 @@ class WireRope(_RopeZ):
         self._al = al
         self._hk = tuple((1.0 - al) * p[f"k{a}"] for a in "xyz")
         self._bwp = (p["bw_A"], p["bw_beta"], p["bw_gamma"], p["bw_n"])
-        self._wm = [m + (self._zg[m[0]],) for m in self._mounts]
-        p2 = self._soft and p["soft_p"] == 2.0
-        self._wc = (self._soft, p2, self._ids, self._ids ** 2, self._sp, self._sip,
-                    *self._kab["x"], *self._kab["y"], *self._kab["z"],
-                    p["cx"], p["cy"], p["cz"], self._bw, al, *self._hk,
-                    self._lim, self._lim[0] if self._lim else 0.0)
+        self._wc = _RopeConstants(
+            self._soft, self._soft and p["soft_p"] == 2.0, self._ids, self._ids ** 2,
+            self._sp, self._sip, *self._kab["x"], *self._kab["y"], *self._kab["z"],
+            p["cx"], p["cy"], p["cz"], self._bw, al, *self._hk,
+            self._lim, self._lim[0] if self._lim else 0.0)
         if self._bw and p["bw_A"] > 0.0 and p["bw_beta"] + p["bw_gamma"] <= 0.0:
             self._problem("bw_gamma", "must satisfy bw_beta + bw_gamma > 0 (bounded hysteresis)")
 
     def _active_states(self):
         return bool(self.p["bw_enabled"])
 
+    def _local_force(self, m, lx, ly, lz, wx, wy, wz, x, u):
+        """The readable law, per local axis a (class doc): the elastic part
+        e = S_a(D_s + l) − S_a(D_s) (softening) or −k_a·l (linear: no static term to cancel),
+        then α·e − (1 − α)·k_a·w_a with Bouc-Wen, then − c_a·l̇_a."""
+        c = self._wc
+        axes = zip((lx, ly, lz), (wx, wy, wz), (m.Dsx, m.Dsy, m.Dsz), (m.gsx, m.gsy, m.gsz),
+                   (self._gxf, self._gyf, self._gz), (c.kax, c.kay, c.kaz), (c.cx, c.cy, c.cz),
+                   self._hk)
+        f = []
+        for a, (l, w, Ds, gs, S, k, cv, hk) in enumerate(axes):
+            e = S(Ds + l) - gs if self._soft else 0.0 - k * l
+            if self._bw:
+                e = self._al * e - hk * x[3 * m.j + a]
+            f.append(e - cv * w)
+        return f
+
     def output_map(self, t, x, u):
-        """Unrolled over the three axes, constants precomputed (docs/design.md §8)."""
+        """``IsolatorBase.output_map`` with ``_local_force`` inlined and unrolled over the
+        three axes, constants precomputed (docs/design.md §8): 2-3 times faster, held
+        bit-equal to the readable law by tests/test_isolator_records.py."""
         (soft, p2, ids, ids2, p, ip, kax, kbx, kay, kby, kaz, kbz, cx, cy, cz,
          bw, al, hx, hy, hz, lim, clr) = self._wc
         fo, do, co = [], [], [0.0] * N
         for (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-             Dsx, Dsy, Dsz, gsx, gsy, sgx, sgy, sgz, gsz) in self._wm:
+             Dsx, Dsy, Dsz, gsx, gsy, gsz, sgx, sgy, sgz) in self._mounts:
             dx = u[ti] - u[bi]
             dy = u[ti + 1] - u[bi + 1]
             dz = u[ti + 2] - u[bi + 2]
@@ -151,8 +193,8 @@ class WireRope(_RopeZ):
         if not self._bw:
             return dxdt
         A, beta, gamma, n = self._bwp
-        for (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-             *_rest) in self._mounts:
+        for (j, bi, ti, _W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+             _Dsx, _Dsy, _Dsz, _gsx, _gsy, _gsz, _sgx, _sgy, _sgz) in self._mounts:
             vx = u[ti + 3] - u[bi + 3]
             vy = u[ti + 4] - u[bi + 4]
             vz = u[ti + 5] - u[bi + 5]
@@ -189,8 +231,8 @@ class Damped(_RopeZ):
         self._cc = self.p["cz"]
         self._cr = self.p["cz"] * self.p["rebound_factor"]
 
-    def _fz(self, j, m, lz, wz, x, u):
-        return self._gz(self._zD[j] + lz) - self._zg[j] + damper_force(wz, self._cc, self._cr)
+    def _fz(self, m, lz, wz, x, u):
+        return self._gz(m.Dsz + lz) - m.gsz + damper_force(wz, self._cc, self._cr)
 
 
 class TwoStage(IsolatorBase):
@@ -212,8 +254,6 @@ class TwoStage(IsolatorBase):
     def _z_setup(self):
         p = self.p
         self._ts = (p["kz"], p["k2"], p["gap"], p["arrangement"])
-        self._zD = [0.0] * N
-        self._zg = [0.0] * N
         if p["arrangement"] >= 3 and p["k2"] <= 0.0:
             self._problem("k2", "must be > 0 in a series arrangement (3 or 4)")
             self._ts = (p["kz"], 1.0, p["gap"], p["arrangement"])
@@ -225,13 +265,11 @@ class TwoStage(IsolatorBase):
         if D is None:
             self._problem("kz", f"gives no static deflection of mount {j + 1} under {tz:g} N")
             D = 0.0
-        self._zD[j], self._zg[j] = D, g(D)
-        return D, 0.0
+        return D, 0.0, g(D)
 
-    def _fz(self, j, m, lz, wz, x, u):
+    def _fz(self, m, lz, wz, x, u):
         k1, k2, gap, arr = self._ts
-        return (two_stage_force(self._zD[j] + lz, k1, k2, gap, arr) - self._zg[j]
-                - self.p["cz"] * wz)
+        return two_stage_force(m.Dsz + lz, k1, k2, gap, arr) - m.gsz - self.p["cz"] * wz
 
     def stage_stiffness(self) -> tuple[float, float, float]:
         """(stage-one stiffness, stage-two stiffness, |deflection| of the kink), closed form."""
@@ -285,21 +323,21 @@ class SemiActive(_RopeZ):
     @staticmethod
     def _velocities(m, u):
         """(l̇, v_deck) along the mount's local z axis."""
-        bi, ti = m[1], m[2]
-        if m[4]:
+        bi, ti = m.bi, m.ti
+        if m.ident:
             return u[ti + 5] - u[bi + 5], u[ti + 5]
-        r02, r12, r22 = m[7], m[10], m[13]
+        r02, r12, r22 = m.r02, m.r12, m.r22
         va = r02 * u[ti + 3] + r12 * u[ti + 4] + r22 * u[ti + 5]
         return va - (r02 * u[bi + 3] + r12 * u[bi + 4] + r22 * u[bi + 5]), va
 
-    def _fz(self, j, m, lz, wz, x, u):
+    def _fz(self, m, lz, wz, x, u):
         c_sky, c_min, c_max = self._sky
         if self._active_x:  # the lagging valve, kept in its bounds against round-off
-            c = c_min + x[j]
+            c = c_min + x[m.j]
             c = c_min if c < c_min else c_max if c > c_max else c
         else:  # an ideal valve
             c = skyhook_coefficient(wz, self._velocities(m, u)[1], c_sky, c_min, c_max)
-        return self._gz(self._zD[j] + lz) - self._zg[j] - (self.p["cz"] + c) * wz
+        return self._gz(m.Dsz + lz) - m.gsz - (self.p["cz"] + c) * wz
 
     def derivatives(self, t, x, u):
         dxdt = [0.0] * N
@@ -307,7 +345,7 @@ class SemiActive(_RopeZ):
             return dxdt
         c_sky, c_min, c_max = self._sky
         for m in self._mounts:
-            j = m[0]
+            j = m.j
             wz, va = self._velocities(m, u)
             dxdt[j] = valve_rate(c_min + x[j], skyhook_coefficient(wz, va, c_sky, c_min, c_max),
                                  self._tau)
@@ -331,7 +369,7 @@ class SemiActive(_RopeZ):
             tm = (k + 0.5) * dt
             um = [a + b * tm for a, b in zip(u, r)]
             for m in self._mounts:
-                j = m[0]
+                j = m.j
                 wz, va = self._velocities(m, um)
                 target = skyhook_coefficient(wz, va, c_sky, c_min, c_max) - c_min
                 x[j] = target + (x[j] - target) * decay
