@@ -103,24 +103,24 @@ class SelfLevelling(IsolatorBase):
         super().do_step(t, h, u)
         stroke, rate = self._lv[4], self._lv[3]
         x = self.x
-        for j, m in enumerate(self._usage):
+        for j, use in enumerate(self._usage):  # use = [s_min, s_max, time rate-limited]
             s = self._s0[j] + x[j]
             if s > stroke:  # RK4 may overshoot an end stop by O(rate·h): clamp
                 s = stroke
             elif s < 0.0:
                 s = 0.0
             x[j] = s - self._s0[j]
-            m[0], m[1] = min(m[0], s), max(m[1], s)
+            use[0], use[1] = min(use[0], s), max(use[1], s)
             if h > 0.0 and abs(x[j] - x_old[j]) >= rate * h * (1.0 - 1e-9):
-                m[2] += h  # moved at the rate limit throughout the step
+                use[2] += h  # moved at the rate limit throughout the step
         self._time += h
 
     def extra_state(self):
         """Usage bookkeeping for the FMU state (fmu_glue), so rollback restores the report."""
-        return {"usage": [list(m) for m in self._usage], "time": self._time}
+        return {"usage": [list(use) for use in self._usage], "time": self._time}
 
     def set_extra_state(self, state):
-        self._usage = [list(m) for m in state["usage"]]
+        self._usage = [list(use) for use in state["usage"]]
         self._time = state["time"]
 
     def stroke_total(self, x=None) -> list[float]:
