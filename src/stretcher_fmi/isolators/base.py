@@ -80,15 +80,47 @@ def _feedthrough():
 
 
 def mass_spring_mode(k: float, c: float, m: float) -> tuple[float, float]:
-    """Undamped natural frequency f_n = √(k/m)/2π (Hz) and damping ratio ζ = c/(2√(k m)) of a
-    mass m on a spring k and a viscous damper c; (nan, nan) unless k > 0 and m > 0."""
+    """Undamped natural frequency f_n = √(k/m)/2π and damping ratio ζ = c/(2√(k m)) of a mass m
+    on a spring k and a viscous damper c.
+
+    Parameters
+    ----------
+    k : float
+        Stiffness (N/m).
+    c : float
+        Viscous damping (N s/m).
+    m : float
+        Mass (kg).
+
+    Returns
+    -------
+    tuple of float
+        (f_n in Hz, ζ); (nan, nan) unless k > 0 and m > 0.
+    """
     if not (k > 0.0 and m > 0.0):
         return math.nan, math.nan
     return math.sqrt(k / m) / (2.0 * math.pi), c / (2.0 * math.sqrt(k * m))
 
 
 def common_params(**defaults) -> tuple[Param, ...]:
-    """The parameters every variant has; keyword arguments override defaults by name."""
+    """The parameters every variant has.
+
+    Parameters
+    ----------
+    **defaults
+        New default values by parameter name (e.g. ``kz=2737.0``).
+
+    Returns
+    -------
+    tuple of Param
+        Stiffness, damping, softening, mount frame, layout, static loads, active flags and
+        limiter parameters, in that order.
+
+    Raises
+    ------
+    KeyError
+        For a keyword that names no common parameter.
+    """
     ps = [
         Param("kx", 20000.0, "N/m", 0.0, 1e8, "stiffness along the local x axis, per mount"),
         Param("ky", 20000.0, "N/m", 0.0, 1e8, "stiffness along the local y axis, per mount"),
@@ -131,7 +163,18 @@ def common_params(**defaults) -> tuple[Param, ...]:
 
 
 def rotation(roll: float, pitch: float, yaw: float) -> list[list[float]]:
-    """R = Rz(yaw)·Ry(pitch)·Rx(roll), angles in rad; maps local to global."""
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll); maps local to global.
+
+    Parameters
+    ----------
+    roll, pitch, yaw : float
+        Angles (rad), right-hand rule.
+
+    Returns
+    -------
+    list of list of float
+        R as three rows.
+    """
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -141,7 +184,24 @@ def rotation(roll: float, pitch: float, yaw: float) -> list[list[float]]:
 
 
 def solve_decreasing(g, target: float, scale: float, limit: float = 10.0):
-    """D with g(D) = target for a continuous decreasing g (bisection); None if |D| > limit."""
+    """D with g(D) = target for a continuous decreasing g (bisection to the last bit).
+
+    Parameters
+    ----------
+    g : callable
+        g(D) -> float, continuous and decreasing.
+    target : float
+        The value sought.
+    scale : float
+        First bracket width (m), e.g. |target|/stiffness; doubled until it brackets.
+    limit : float, optional
+        Largest |D| searched (default 10).
+
+    Returns
+    -------
+    float or None
+        The root, or None if |D| would exceed limit.
+    """
     g0 = g(0.0)
     if g0 == target:
         return 0.0
@@ -173,7 +233,24 @@ def backbone(D, ka, kb, ids, p, ip):
     """Force on deck of the softening wire rope backbone, −[ka·D + kb·D/(1 + |D·ids|^p)^ip]
     (elements.softening_force with ka = r·k, kb = (1 − r)·k, ids = 1/d_s, ip = 1/p). The
     per-step code repeats this expression verbatim (p = 2: with a square root, see
-    ``IsolatorBase._bb_fn``) so that f(D_s) − f(D_s) is exactly 0."""
+    ``IsolatorBase._bb_fn``) so that f(D_s) − f(D_s) is exactly 0.
+
+    Parameters
+    ----------
+    D : float
+        Extension (m).
+    ka, kb : float
+        Linear and softening parts of the stiffness (N/m).
+    ids : float
+        1/d_s (1/m).
+    p, ip : float
+        Sharpness p and 1/p.
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
+    """
     return -(ka * D + kb * D / (1.0 + (abs(D) * ids) ** p) ** ip)
 
 
@@ -182,14 +259,35 @@ class Mount(NamedTuple):
 
     The hot loops unpack a record whole, by these names in this order (a plain tuple's
     speed); tests/test_isolator_records.py holds every such unpacking to the field order.
+
+    Attributes
+    ----------
+    j : int
+        Mount index 0..N-1: its state and limiter-contact slot.
+    bi, ti : int
+        Input index of ``base{j+1}_x`` (floor end) and ``top{j+1}_x`` (deck end); y, z, vx, vy,
+        vz follow each.
+    W : float
+        Static vertical load (N).
+    ident : bool
+        R is the identity: the rotation arithmetic is skipped.
+    r00 ... r22 : float
+        R = Rz(yaw)·Ry(pitch)·Rx(roll), local -> global, row by row.
+    Dsx, Dsy, Dsz : float
+        Static local extension D_s (m); z as the variant's ``_z_static`` gives it.
+    gsx, gsy, gsz : float
+        Local elastic force at D_s (N), subtracted so that zero inputs give exactly the static
+        force.
+    sgx, sgy, sgz : float
+        Global static extension from the free reference (m): ``defl{i}_*`` at rest.
     """
 
-    j: int  # mount index 0..N-1: its state and limiter-contact slot
-    bi: int  # input index of base{j+1}_x; the floor end's y, z, vx, vy, vz follow
-    ti: int  # input index of top{j+1}_x (the deck end, same order)
-    W: float  # static vertical load (N)
-    ident: bool  # R is the identity: the rotation arithmetic is skipped
-    r00: float  # R = Rz(yaw)·Ry(pitch)·Rx(roll), local -> global, row by row
+    j: int
+    bi: int
+    ti: int
+    W: float
+    ident: bool
+    r00: float
     r01: float
     r02: float
     r10: float
@@ -198,13 +296,13 @@ class Mount(NamedTuple):
     r20: float
     r21: float
     r22: float
-    Dsx: float  # static local extension D_s along local x, y (m) ...
+    Dsx: float
     Dsy: float
-    Dsz: float  # ... and z, as the variant's _z_static gives it
-    gsx: float  # local elastic force at D_s (N), subtracted so that zero inputs give
-    gsy: float  # exactly the static force
+    Dsz: float
+    gsx: float
+    gsy: float
     gsz: float
-    sgx: float  # global static extension from the free reference (m): defl{i}_* at rest
+    sgx: float
     sgy: float
     sgz: float
 
@@ -220,6 +318,11 @@ class IsolatorBase(Component):
     ``Mount`` m).
     Local x and y are wire rope springs: ``backbone`` with kx/ky and the softening parameters,
     plus viscous cx/cy.
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
     """
 
     INPUTS = _inputs()
@@ -229,6 +332,11 @@ class IsolatorBase(Component):
 
     # ---- setup -----------------------------------------------------------------------
     def setup(self) -> None:
+        """Derive the per-step constants and each mount's static equilibrium from self.p.
+
+        Per local axis, f_j(D_j) = [Rᵀ·(0, 0, W)]_j is solved by bisection; problems (no static
+        deflection) are recorded and raised by ``check_consistency``/``initialize``.
+        """
         p = self.p
         self._problems: list[tuple[str, str]] = []
         ratio = p["soft_ratio"]
@@ -300,12 +408,33 @@ class IsolatorBase(Component):
 
     # ---- checks --------------------------------------------------------------------------
     def check_consistency(self) -> None:
+        """Run setup() and raise the first problem it found.
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter (e.g. no static deflection under the load).
+        """
         self.setup()
         if self._problems:
             name, message = self._problems[0]
             raise ParameterError(self.NAME, name, message)
 
     def initialize(self, t0: float, u: list[float]) -> None:
+        """Start at t0 with inputs u, after the parameter checks.
+
+        Parameters
+        ----------
+        t0 : float
+            Start time (s).
+        u : list of float
+            Inputs in INPUTS order.
+
+        Raises
+        ------
+        ParameterError
+            If setup() found a problem.
+        """
         if self._problems:
             name, message = self._problems[0]
             raise ParameterError(self.NAME, name, message)
@@ -408,7 +537,15 @@ class IsolatorBase(Component):
 
     def do_step(self, t: float, h: float, u: list[float]) -> None:
         """RK4 of the base class when there are live states; otherwise only the bookkeeping
-        (input slopes for extrapolation, last inputs)."""
+        (input slopes for extrapolation, last inputs).
+
+        Parameters
+        ----------
+        t, h : float
+            Step start and length (s).
+        u : list of float
+            Inputs at t.
+        """
         if self._active_x:
             super().do_step(t, h, u)
             return
@@ -418,16 +555,43 @@ class IsolatorBase(Component):
 
     # ---- reporting --------------------------------------------------------------------
     def static_deflection(self) -> list[tuple[float, float, float]]:
-        """Per mount, the global static extension (m) that ``defl{i}_*`` report at rest."""
+        """Per mount, the global static extension that ``defl{i}_*`` report at rest.
+
+        Returns
+        -------
+        list of tuple of float
+            (x, y, z) per mount (m); (0, 0, 0) for an absent one.
+        """
         return list(self._static)
 
     def static_sag(self) -> list[float]:
-        """Per mount, the static sag (m, positive downwards) = −defl{i}_z at rest."""
+        """Per mount, the static sag = −defl{i}_z at rest.
+
+        Returns
+        -------
+        list of float
+            Sag per mount (m, positive downwards).
+        """
         return [-s[2] for s in self._static]
 
     def force_deflection(self, deflections, axis: str = "z", mount: int = 1) -> list[float]:
-        """Quasi-static force on the deck (global axis) for top displacements from the static
-        position, at zero velocity and zero internal states: the curve to plot."""
+        """Quasi-static force on the deck for top displacements from the static position, at zero
+        velocity and zero internal states: the curve to plot.
+
+        Parameters
+        ----------
+        deflections : iterable of float
+            Displacements of the deck end (m) along the global axis.
+        axis : {"x", "y", "z"}, optional
+            Global axis of displacement and force (default "z").
+        mount : int, optional
+            Mount number 1..N (default 1).
+
+        Returns
+        -------
+        list of float
+            Total force on the deck (N, incl. the static load on z), one per deflection.
+        """
         k = "xyz".index(axis)
         ti = _NI + 6 * (mount - 1) + k
         x0 = [0.0] * len(self.STATES)

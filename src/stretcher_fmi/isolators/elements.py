@@ -15,7 +15,24 @@ import math
 
 
 def bushing_force(d: float, v: float, k: float, c: float) -> float:
-    """Linear bushing, one axis: F = −K·d − C·ḋ."""
+    """Linear bushing, one axis: F = −K·d − C·ḋ.
+
+    Parameters
+    ----------
+    d : float
+        Extension (m).
+    v : float
+        Extension rate ḋ (m/s).
+    k : float
+        Stiffness K (N/m).
+    c : float
+        Viscous damping C (N s/m).
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
+    """
     return -k * d - c * v
 
 
@@ -30,6 +47,24 @@ def softening_force(d: float, k: float, d_s: float, ratio: float = 0.0, p: float
     The tangent stiffness k·[r + (1 − r)(1 + |d/d_s|^p)^(−1/p − 1)] is positive everywhere
     (see ``softening_stiffness``), so the law is monotonic; with r = 0 the force saturates at
     k·d_s, the flattening of a wire rope under a growing load.
+
+    Parameters
+    ----------
+    d : float
+        Extension (m).
+    k : float
+        Stiffness at zero deflection (N/m).
+    d_s : float
+        Softening length (m), > 0.
+    ratio : float, optional
+        Residual stiffness fraction r in [0, 1] (default 0).
+    p : float, optional
+        Sharpness p ≥ 1 (default 2).
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
     """
     if ratio >= 1.0:
         return -k * d
@@ -39,7 +74,19 @@ def softening_force(d: float, k: float, d_s: float, ratio: float = 0.0, p: float
 
 def softening_stiffness(d: float, k: float, d_s: float, ratio: float = 0.0,
                         p: float = 2.0) -> float:
-    """Tangent stiffness −dF/dd of ``softening_force`` (closed form, > 0)."""
+    """Tangent stiffness −dF/dd of ``softening_force`` (closed form, > 0):
+    k·[r + (1 − r)(1 + |d/d_s|^p)^(−1/p − 1)].
+
+    Parameters
+    ----------
+    d, k, d_s, ratio, p : float
+        As in ``softening_force``.
+
+    Returns
+    -------
+    float
+        Tangent stiffness (N/m).
+    """
     if ratio >= 1.0:
         return k
     q = (abs(d) / d_s) ** p
@@ -54,6 +101,20 @@ def bouc_wen_rate(w: float, v: float, A: float, beta: float, gamma: float, n: fl
 
     ẇ is proportional to ḋ, so w is a function of the deflection path alone: the loop is
     rate-independent. For A > 0 and β + γ > 0, |w| stays below (A/(β + γ))^(1/n).
+
+    Parameters
+    ----------
+    w : float
+        Hysteretic variable (m).
+    v : float
+        Extension rate ḋ (m/s).
+    A, beta, gamma, n : float
+        Bouc-Wen A (dimensionless), β and γ (1/m^n) and exponent n ≥ 1.
+
+    Returns
+    -------
+    float
+        ẇ (m/s).
     """
     aw = abs(w)
     if n == 1.0:
@@ -62,7 +123,24 @@ def bouc_wen_rate(w: float, v: float, A: float, beta: float, gamma: float, n: fl
 
 
 def bouc_wen_force(d: float, w: float, k: float, alpha: float) -> float:
-    """Force on the deck of a Bouc-Wen element: F = −[α·k·d + (1 − α)·k·w]."""
+    """Force on the deck of a Bouc-Wen element: F = −[α·k·d + (1 − α)·k·w].
+
+    Parameters
+    ----------
+    d : float
+        Extension (m).
+    w : float
+        Hysteretic variable (m), from ``bouc_wen_rate``.
+    k : float
+        Stiffness (N/m).
+    alpha : float
+        Elastic fraction α in [0, 1].
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
+    """
     return -(alpha * k * d + (1.0 - alpha) * k * w)
 
 
@@ -71,7 +149,20 @@ def bouc_wen_force(d: float, w: float, k: float, alpha: float) -> float:
 
 def damper_force(v: float, c_compression: float, c_rebound: float) -> float:
     """Bilinear viscous damper: F = −c·ḋ, c = c_rebound for ḋ > 0 (extension), else
-    c_compression. Equal coefficients give the linear damper F = −c·ḋ."""
+    c_compression. Equal coefficients give the linear damper F = −c·ḋ.
+
+    Parameters
+    ----------
+    v : float
+        Extension rate ḋ (m/s).
+    c_compression, c_rebound : float
+        Coefficients in compression (ḋ ≤ 0) and rebound (ḋ > 0) (N s/m).
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
+    """
     return -(c_rebound if v > 0.0 else c_compression) * v
 
 
@@ -95,6 +186,22 @@ def two_stage_force(d: float, k1: float, k2: float, gap: float, arrangement: int
                                    k_s = k1·k2/(k1 + k2), d_t = gap·(k1 + k2)/k2
     4  series, compression only:   as 3 for d < −d_t, R = k_s·d otherwise
     F = −R. Each law is continuous and its stiffness only rises past the kink.
+
+    Parameters
+    ----------
+    d : float
+        Extension from the free position (m).
+    k1, k2 : float
+        Stiffness of springs A and B (N/m); k2 > 0 in arrangements 3 and 4.
+    gap : float
+        Travel before the second stage engages (m).
+    arrangement : int, optional
+        1..4 as above (``ARRANGEMENTS``; default 1).
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
     """
     if arrangement == 1:
         excess = abs(d) - gap
@@ -117,7 +224,22 @@ def two_stage_force(d: float, k1: float, k2: float, gap: float, arrangement: int
 
 
 def adams_step(x: float, x0: float, h0: float, x1: float, h1: float) -> float:
-    """ADAMS STEP: h0 + (h1 − h0)·Δ²·(3 − 2Δ), Δ = (x − x0)/(x1 − x0) clamped to [0, 1]."""
+    """ADAMS STEP: h0 + (h1 − h0)·Δ²·(3 − 2Δ), Δ = (x − x0)/(x1 − x0) clamped to [0, 1].
+
+    Parameters
+    ----------
+    x : float
+        Argument.
+    x0, h0 : float
+        Start of the ramp and the value up to it.
+    x1, h1 : float
+        End of the ramp (> x0) and the value from it on.
+
+    Returns
+    -------
+    float
+        The smoothed step, h0 at x ≤ x0, h1 at x ≥ x1.
+    """
     if x <= x0:
         return h0
     if x >= x1:
@@ -130,7 +252,28 @@ def impact_force(x: float, xdot: float, x1: float, k: float, e: float, cmax: flo
                  d: float) -> float:
     """ADAMS IMPACT: F = max(0, k·(x1 − x)^e − STEP(x, x1 − d, cmax, x1, 0)·ẋ) for x < x1,
     else 0. x is the distance that closes on contact, x1 the trigger distance; F ≥ 0
-    pushes the bodies apart."""
+    pushes the bodies apart.
+
+    Parameters
+    ----------
+    x, xdot : float
+        Distance (m) and its rate (m/s).
+    x1 : float
+        Trigger distance (m).
+    k : float
+        Stiffness, in N/m^e.
+    e : float
+        Force exponent.
+    cmax : float
+        Maximum damping (N s/m), reached at penetration d.
+    d : float
+        Penetration of full damping (m).
+
+    Returns
+    -------
+    float
+        Contact force (N), ≥ 0.
+    """
     if x >= x1:
         return 0.0
     f = k * (x1 - x) ** e - adams_step(x, x1 - d, cmax, x1, 0.0) * xdot
@@ -144,6 +287,21 @@ def limiter_force(dz: float, vz: float, clearance: float, k: float, e: float, cm
     Compression stop at dz = −clearance: IMPACT(x = dz, ẋ = vz, x1 = −clearance) pushes the
     deck up. Rebound stop at dz = +clearance: the mirror image, IMPACT(−dz, −vz, −clearance)
     pulls it down.
+
+    Parameters
+    ----------
+    dz, vz : float
+        Global z deviation of the deck end from the floor end, from static (m), and its rate
+        (m/s).
+    clearance : float
+        Free travel to each stop (m).
+    k, e, cmax, d : float
+        IMPACT parameters, as in ``impact_force``.
+
+    Returns
+    -------
+    float
+        Force on the deck (N): > 0 on the compression stop, < 0 on the rebound stop, 0 between.
     """
     if dz < -clearance:
         return impact_force(dz, vz, -clearance, k, e, cmax, d)
@@ -165,7 +323,24 @@ def skyhook_coefficient(v_rel: float, v_abs: float, c_sky: float, c_min: float,
     c = clip(c_sky·v_abs/v_rel, c_min, c_max). It jumps between c_max and c_min where v_rel
     changes sign while v_abs does not. Below SKYHOOK_V_RESOLUTION the sign of v_rel is
     unknown and the command is c_min (the force, under c_max·1e-6 N, hardly changes): at
-    rest, round-off in the velocities would otherwise flip the command at random."""
+    rest, round-off in the velocities would otherwise flip the command at random.
+
+    Parameters
+    ----------
+    v_rel : float
+        Extension rate of the damper, deck minus floor (m/s).
+    v_abs : float
+        Absolute velocity of the deck end (m/s).
+    c_sky : float
+        Skyhook gain (N s/m).
+    c_min, c_max : float
+        Bounds of the damper coefficient (N s/m).
+
+    Returns
+    -------
+    float
+        Commanded coefficient c in [c_min, c_max] (N s/m).
+    """
     if -SKYHOOK_V_RESOLUTION < v_rel < SKYHOOK_V_RESOLUTION:
         return c_min
     c = c_sky * v_abs / v_rel
@@ -179,14 +354,38 @@ def skyhook_coefficient(v_rel: float, v_abs: float, c_sky: float, c_min: float,
 def skyhook_force(v_rel: float, v_abs: float, c_sky: float, c_min: float,
                   c_max: float) -> float:
     """Skyhook force of an ideal (instant) valve, −c·v_rel with c = ``skyhook_coefficient``:
-    c_min·|v_rel| ≤ |F| ≤ c_max·|v_rel| and F·v_rel ≤ 0 always."""
+    c_min·|v_rel| ≤ |F| ≤ c_max·|v_rel| and F·v_rel ≤ 0 always.
+
+    Parameters
+    ----------
+    v_rel, v_abs, c_sky, c_min, c_max : float
+        As in ``skyhook_coefficient``.
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
+    """
     return -skyhook_coefficient(v_rel, v_abs, c_sky, c_min, c_max) * v_rel
 
 
 def valve_rate(c: float, c_cmd: float, tau: float) -> float:
     """First-order valve: ċ = (c_cmd − c)/τ. A real semi-active damper's coefficient follows
     its command with a time constant of 10–20 ms; while c_cmd stays in [c_min, c_max], so
-    does c, so the damper stays dissipative."""
+    does c, so the damper stays dissipative.
+
+    Parameters
+    ----------
+    c, c_cmd : float
+        Present and commanded coefficients (N s/m).
+    tau : float
+        Time constant τ (s), > 0.
+
+    Returns
+    -------
+    float
+        ċ (N s/m per s).
+    """
     return (c_cmd - c) / tau
 
 
@@ -196,18 +395,61 @@ def valve_rate(c: float, c_cmd: float, tau: float) -> float:
 def qzs_force(d: float, k_v: float, k_h: float, a: float, L0: float) -> float:
     """Vertical spring k_v in parallel with two horizontal springs k_h (free length L0,
     anchored at ±a, so pre-compressed when a < L0), d from the horizontal position:
-    F = −[k_v·d + 2·k_h·d·(1 − L0/√(a² + d²))] (without the load-carrying preload)."""
+    F = −[k_v·d + 2·k_h·d·(1 − L0/√(a² + d²))] (without the load-carrying preload).
+
+    Parameters
+    ----------
+    d : float
+        Extension from the horizontal position (m).
+    k_v, k_h : float
+        Vertical and horizontal spring stiffness (N/m).
+    a : float
+        Half-span of the horizontal springs' anchors (m).
+    L0 : float
+        Free length of each horizontal spring (m).
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
+    """
     return -(k_v * d + 2.0 * k_h * d * (1.0 - L0 / math.sqrt(a * a + d * d)))
 
 
 def qzs_stiffness(d: float, k_v: float, k_h: float, a: float, L0: float) -> float:
     """Tangent stiffness −dF/dd = k_v + 2·k_h·(1 − L0·a²/(a² + d²)^(3/2)); its minimum is at
-    d = 0, k_v − 2·k_h·(L0/a − 1), and it rises with |d|."""
+    d = 0, k_v − 2·k_h·(L0/a − 1), and it rises with |d|.
+
+    Parameters
+    ----------
+    d, k_v, k_h, a, L0 : float
+        As in ``qzs_force``.
+
+    Returns
+    -------
+    float
+        Tangent stiffness (N/m).
+    """
     return k_v + 2.0 * k_h * (1.0 - L0 * a * a / (a * a + d * d) ** 1.5)
 
 
 def qzs_horizontal_stiffness(k_v: float, factor: float, a: float, L0: float) -> float:
-    """k_h that makes the stiffness at d = 0 equal factor·k_v: k_h = k_v(1 − f)/(2(L0/a − 1))."""
+    """k_h that makes the stiffness at d = 0 equal factor·k_v: k_h = k_v(1 − f)/(2(L0/a − 1)).
+
+    Parameters
+    ----------
+    k_v : float
+        Vertical spring stiffness (N/m).
+    factor : float
+        Designed dynamic stiffness at d = 0 over k_v, f.
+    a, L0 : float
+        Anchor half-span and free length (m), L0 > a.
+
+    Returns
+    -------
+    float
+        k_h (N/m).
+    """
     return k_v * (1.0 - factor) / (2.0 * (L0 / a - 1.0))
 
 
@@ -218,7 +460,26 @@ def levelling_rate(height_error: float, s: float, tau: float, rate_limit: float,
                    stroke: float) -> float:
     """ṡ = clip(−e/τ, ±rate_limit), held at 0 when s sits at an end of [0, stroke] and
     would move further out. e is the deck height error (m, up positive), s the actuator
-    extension that raises the spring's base point."""
+    extension that raises the spring's base point.
+
+    Parameters
+    ----------
+    height_error : float
+        Deck height error e (m).
+    s : float
+        Actuator extension (m).
+    tau : float
+        Levelling time constant τ (s).
+    rate_limit : float
+        Largest |ṡ| (m/s).
+    stroke : float
+        Actuator stroke (m); s lives in [0, stroke].
+
+    Returns
+    -------
+    float
+        ṡ (m/s).
+    """
     r = -height_error / tau
     if r > rate_limit:
         r = rate_limit

@@ -27,7 +27,13 @@ from .elements import levelling_rate
 
 
 class SelfLevelling(IsolatorBase):
-    """Soft spring + damper on a slow height-restoring actuator (module doc)."""
+    """Soft spring + damper on a slow height-restoring actuator (module doc).
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
 
     NAME = "SelfLevelling"
     DESCRIPTION = "soft spring and damper on a slow levelling actuator (ride height control)"
@@ -74,6 +80,22 @@ class SelfLevelling(IsolatorBase):
         return -kz * (lz - xj) - cz * (wz - self._rate(m.j, lz, xj))
 
     def derivatives(self, t, x, u):
+        """ṡ per mount (``_rate``: levelling_rate of the local z height error; 0 when frozen).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : list of float
+            States, in STATES order.
+        u : list of float
+            Inputs, in INPUTS order.
+
+        Returns
+        -------
+        list of float
+            dx/dt, in STATES order.
+        """
         dxdt = [0.0] * N
         for m in self._mounts:
             j, bi, ti = m.j, m.bi, m.ti
@@ -87,10 +109,20 @@ class SelfLevelling(IsolatorBase):
 
     # ---- stepping with stroke bookkeeping ------------------------------------------
     def reset(self):
+        """Base reset and fresh stroke-usage bookkeeping."""
         super().reset()
         self._start_usage()
 
     def initialize(self, t0, u):
+        """Base initialize and fresh stroke-usage bookkeeping.
+
+        Parameters
+        ----------
+        t0 : float
+            Start time (s).
+        u : list of float
+            Inputs in INPUTS order.
+        """
         super().initialize(t0, u)
         self._start_usage()
 
@@ -99,6 +131,16 @@ class SelfLevelling(IsolatorBase):
         self._time = 0.0
 
     def do_step(self, t, h, u):
+        """Base step, then each actuator clamped to [0, level_stroke] (RK4 may overshoot an end
+        stop by O(rate·h)) and its usage recorded (range of s, time at the rate limit).
+
+        Parameters
+        ----------
+        t, h : float
+            Step start and length (s).
+        u : list of float
+            Inputs at t, in INPUTS order.
+        """
         x_old = self.x
         super().do_step(t, h, u)
         stroke, rate = self._lv[4], self._lv[3]
@@ -116,21 +158,52 @@ class SelfLevelling(IsolatorBase):
         self._time += h
 
     def extra_state(self):
-        """Usage bookkeeping for the FMU state (fmu_glue), so rollback restores the report."""
+        """Usage bookkeeping for the FMU state (fmu_glue), so rollback restores the report.
+
+        Returns
+        -------
+        dict
+            ``usage`` (per mount [s_min, s_max, time rate-limited]) and ``time`` (s).
+        """
         return {"usage": [list(use) for use in self._usage], "time": self._time}
 
     def set_extra_state(self, state):
+        """Restore what ``extra_state`` returned.
+
+        Parameters
+        ----------
+        state : dict
+            As returned by ``extra_state``.
+        """
         self._usage = [list(use) for use in state["usage"]]
         self._time = state["time"]
 
     def stroke_total(self, x=None) -> list[float]:
-        """Actuator extension s = s0 + state per mount (m), for the given or current states."""
+        """Actuator extension s = s0 + state per mount.
+
+        Parameters
+        ----------
+        x : list of float, optional
+            States (default: the current ones).
+
+        Returns
+        -------
+        list of float
+            s per mount (m).
+        """
         x = self.x if x is None else x
         return [s0 + xi for s0, xi in zip(self._s0, x)]
 
     def levelling_report(self) -> list[dict]:
-        """Per mount: static extension s0, range of s seen in do_step, the stroke fraction
-        used (max s / level_stroke) and the fraction of time spent at the rate limit."""
+        """Per mount: static extension s0, range of s seen in do_step, the stroke fraction used
+        (max s / level_stroke) and the fraction of time spent at the rate limit.
+
+        Returns
+        -------
+        list of dict
+            Keys ``mount``, ``s0`` (m), ``s_min`` (m), ``s_max`` (m), ``stroke_used``,
+            ``rate_limited``.
+        """
         stroke = self._lv[4]
         rep = []
         for j, (lo, hi, t_lim) in enumerate(self._usage):

@@ -37,7 +37,13 @@ from .elements import qzs_force, qzs_horizontal_stiffness, qzs_stiffness
 
 
 class QuasiZeroStiffness(IsolatorBase):
-    """High static, low dynamic stiffness from a negative-stiffness spring pair (module doc)."""
+    """High static, low dynamic stiffness from a negative-stiffness spring pair (module doc).
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
 
     NAME = "QuasiZeroStiffness"
     DESCRIPTION = "vertical spring in parallel with two pre-compressed horizontal springs"
@@ -88,32 +94,84 @@ class QuasiZeroStiffness(IsolatorBase):
 
     # ---- design figures --------------------------------------------------------------
     def dynamic_stiffness(self) -> float:
-        """Closed-form stiffness at the horizontal position, k_v − 2k_h(L0/a − 1)."""
+        """Closed-form stiffness at the horizontal position, k_v − 2k_h(L0/a − 1).
+
+        Returns
+        -------
+        float
+            k_dyn (N/m).
+        """
         kv, kh, a, L0 = self._q
         return kv - 2.0 * kh * (L0 / a - 1.0)
 
     def equilibrium_stiffness(self) -> list[float]:
-        """Tangent stiffness at each mount's static equilibrium (N/m)."""
+        """Tangent stiffness k_v + 2k_h(1 − L0·a²/(a² + d_s²)^{3/2}) at each mount's static equilibrium d_s.
+
+        Returns
+        -------
+        list of float
+            Per mount (N/m).
+        """
         kv, kh, a, L0 = self._q
         return [qzs_stiffness(D, kv, kh, a, L0) for D in self._zD]
 
     def equilibrium_offset(self) -> list[float]:
-        """Static extension of each mount from the horizontal position (m; < 0 = below)."""
+        """Static extension of each mount from the horizontal position.
+
+        Returns
+        -------
+        list of float
+            Per mount (m; < 0 = below).
+        """
         return list(self._zD)
 
     def load_range(self) -> tuple[float, float]:
-        """Local z loads (N per mount) whose equilibrium lies within ±qzs_offset_max."""
+        """Local z loads whose equilibrium lies within ±qzs_offset_max: P ∓ F(qzs_offset_max).
+
+        Returns
+        -------
+        tuple of float
+            (lowest, highest) load per mount (N).
+        """
         kv, kh, a, L0 = self._q
         f = -qzs_force(self.p["qzs_offset_max"], kv, kh, a, L0)  # restoring force, > 0
         return self._P - f, self._P + f
 
     def patient_mass_range(self, deck_mass: float = 40.0, g: float = 9.81,
                            n_mounts: int = N) -> tuple[float, float]:
-        """load_range as patient masses (kg), the deck and patient shared by n_mounts."""
+        """``load_range`` as patient masses, the deck and patient shared by n_mounts:
+        m = n·W/g − deck_mass.
+
+        Parameters
+        ----------
+        deck_mass : float, optional
+            Deck mass (kg, default 40).
+        g : float, optional
+            Gravity (m/s², default 9.81).
+        n_mounts : int, optional
+            Mounts sharing the load (default N).
+
+        Returns
+        -------
+        tuple of float
+            (lightest, heaviest) patient (kg).
+        """
         lo, hi = self.load_range()
         return n_mounts * lo / g - deck_mass, n_mounts * hi / g - deck_mass
 
     def check_consistency(self) -> None:
+        """Base checks, then each active mount's equilibrium against the limiter and the working range.
+
+        Raises
+        ------
+        ParameterError
+            ``static_load{i}`` when the equilibrium lies on the limiter.
+
+        Warns
+        -----
+        RuntimeWarning
+            When an equilibrium lies outside ±qzs_offset_max (stiffer there).
+        """
         super().check_consistency()
         p = self.p
         lo, hi = self.load_range()

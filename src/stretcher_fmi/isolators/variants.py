@@ -77,7 +77,13 @@ class WireRope(_RopeZ):
     """3-axis wire rope bushing per mount: softening backbone, viscous damping and optional
     Bouc-Wen hysteresis acting on the deviation from static (all three local axes):
     f_j = α·[S_j(D_s + l) − S_j(D_s)] − (1 − α)·k_j·w_j − c_j·l̇_j, where S_j is the backbone
-    (force on deck), ẇ_j by ``elements.bouc_wen_rate`` on l̇_j. α = 1 when Bouc-Wen is off."""
+    (force on deck), ẇ_j by ``elements.bouc_wen_rate`` on l̇_j. α = 1 when Bouc-Wen is off.
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
 
     NAME = "WireRope"
     DESCRIPTION = "wire rope isolator: softening 3-axis bushing, optional Bouc-Wen hysteresis"
@@ -93,6 +99,7 @@ class WireRope(_RopeZ):
                    for i in range(1, N + 1) for a in "xyz")
 
     def setup(self):
+        """Base setup plus the Bouc-Wen constants and the fast path's ``_RopeConstants``."""
         super().setup()
         p = self.p
         self._bw = bool(p["bw_enabled"])
@@ -130,7 +137,10 @@ class WireRope(_RopeZ):
     def output_map(self, t, x, u):
         """``IsolatorBase.output_map`` with ``_local_force`` inlined and unrolled over the
         three axes, constants precomputed (docs/design.md §8): 2-3 times faster, held
-        bit-equal to the readable law by tests/test_isolator_records.py."""
+        bit-equal to the readable law by tests/test_isolator_records.py.
+
+        Parameters and returns as ``IsolatorBase.output_map``.
+        """
         (soft, p2, ids, ids2, p, ip, kax, kbx, kay, kby, kaz, kbz, cx, cy, cz,
          bw, al, hx, hy, hz, lim, clr) = self._wc
         fo, do, co = [], [], [0.0] * N
@@ -188,7 +198,22 @@ class WireRope(_RopeZ):
         return fo + do + co
 
     def derivatives(self, t, x, u):
-        """ẇ = A·l̇ − β·|l̇|·|w|^(n−1)·w − γ·l̇·|w|^n per local axis (elements.bouc_wen_rate)."""
+        """ẇ = A·l̇ − β·|l̇|·|w|^(n−1)·w − γ·l̇·|w|^n per local axis (elements.bouc_wen_rate).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : list of float
+            States, in STATES order.
+        u : list of float
+            Inputs, in INPUTS order.
+
+        Returns
+        -------
+        list of float
+            dx/dt, in STATES order.
+        """
         dxdt = [0.0] * (3 * N)
         if not self._bw:
             return dxdt
@@ -217,7 +242,13 @@ class WireRope(_RopeZ):
 class Damped(_RopeZ):
     """Soft wire rope spring in parallel with a hydraulic damper along local z:
     f_z = S(D_s + l) − S(D_s) − c·l̇, c = cz in compression (l̇ < 0) and rebound_factor·cz
-    in rebound (rebound_factor = 1: linear damper)."""
+    in rebound (rebound_factor = 1: linear damper).
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
 
     NAME = "Damped"
     DESCRIPTION = "soft wire rope spring with a linear or bilinear hydraulic damper"
@@ -238,7 +269,13 @@ class Damped(_RopeZ):
 class TwoStage(IsolatorBase):
     """Two wire rope springs A (kz = k1) and B (k2) combined per ``arrangement`` (the four
     laws of ``elements.two_stage_force``, deflection counted from the free position) plus
-    viscous cz along local z. The softening parameters act on local x and y only."""
+    viscous cz along local z. The softening parameters act on local x and y only.
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
 
     NAME = "TwoStage"
     DESCRIPTION = "two-stage wire rope spring (four series/parallel arrangements) with damper"
@@ -272,7 +309,15 @@ class TwoStage(IsolatorBase):
         return two_stage_force(m.Dsz + lz, k1, k2, gap, arr) - m.gsz - self.p["cz"] * wz
 
     def stage_stiffness(self) -> tuple[float, float, float]:
-        """(stage-one stiffness, stage-two stiffness, |deflection| of the kink), closed form."""
+        """Stiffness of the two stages and where the kink lies, closed form.
+
+        Returns
+        -------
+        tuple of float
+            (stage-one stiffness (N/m), stage-two stiffness (N/m), |deflection| of the kink from
+            the free position (m)): k1, k1 + k2, gap in parallel; k1·k2/(k1 + k2), k2,
+            gap·(k1 + k2)/k2 in series.
+        """
         k1, k2, gap, arr = self._ts
         if arr <= 2:
             return k1, k1 + k2, gap
@@ -291,6 +336,11 @@ class SemiActive(_RopeZ):
     acceleration carries broadband content far above the road's band (10 s on gravel:
     1e-7 (m/s²)²/Hz median over 40–500 Hz, 200 times the floor's) that a damper whose
     coefficient needs 10–20 ms to change cannot produce.
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
     """
 
     NAME = "SemiActive"
@@ -340,6 +390,22 @@ class SemiActive(_RopeZ):
         return self._gz(m.Dsz + lz) - m.gsz - (self.p["cz"] + c) * wz
 
     def derivatives(self, t, x, u):
+        """ċ = (c_cmd − c)/valve_tau per mount (elements.valve_rate); zeros for an ideal valve.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : list of float
+            States, in STATES order.
+        u : list of float
+            Inputs, in INPUTS order.
+
+        Returns
+        -------
+        list of float
+            dx/dt, in STATES order.
+        """
         dxdt = [0.0] * N
         if not self._active_x:
             return dxdt
@@ -355,7 +421,15 @@ class SemiActive(_RopeZ):
         """The valve's exact exponential response to the command at mid-step (inputs
         extrapolated there): c ← c_cmd + (c − c_cmd)·e^(−dt/τ). Exact for a command constant
         over the step, a convex combination so c stays in [c_min, c_max] for any step, and one
-        command per mount instead of RK4's four derivative calls."""
+        command per mount instead of RK4's four derivative calls.
+
+        Parameters
+        ----------
+        t, h : float
+            Step start and length (s).
+        u : list of float
+            Inputs at t, in INPUTS order.
+        """
         if not self._active_x:
             super().do_step(t, h, u)
             return
