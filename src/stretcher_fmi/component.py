@@ -28,8 +28,24 @@ _DECIMAL = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
 
 
 def parse_decimal(text: str) -> float:
-    """A plain decimal number ('12', '-0.5', '3e-4'), finite; ValueError for anything else
-    that Python's float() would take ('1_000', 'inf', 'nan', non-ASCII digits, '1e999')."""
+    """A plain decimal number ('12', '-0.5', '3e-4'), finite.
+
+    Parameters
+    ----------
+    text : str
+        The text to read (surrounding blanks allowed).
+
+    Returns
+    -------
+    float
+        Its value.
+
+    Raises
+    ------
+    ValueError
+        For anything else that Python's float() would take ('1_000', 'inf', 'nan', non-ASCII
+        digits, '1e999').
+    """
     s = str(text).strip()
     if not _DECIMAL.fullmatch(s) or not s.isascii():
         raise ValueError(f"{text!r} is not a plain decimal number")
@@ -41,7 +57,23 @@ def parse_decimal(text: str) -> float:
 
 @dataclass(frozen=True)
 class Param:
-    """A parameter: FMI causality=parameter, variability=fixed (or tunable)."""
+    """A parameter: FMI causality=parameter, variability=fixed (or tunable).
+
+    Parameters
+    ----------
+    name : str
+        Variable name (without the instance).
+    default : float, int or str
+        Start value.
+    unit : str, optional
+        FMI unit ("" none).
+    min, max : float, optional
+        Allowed range (default unbounded).
+    description : str, optional
+        One line for the modelDescription and ``params``.
+    kind : {"real", "integer", "boolean", "string"}, optional
+        FMI type (default "real").
+    """
 
     name: str
     default: float | int | str
@@ -52,7 +84,25 @@ class Param:
     kind: str = "real"  # real | integer | boolean | string
 
     def check(self, component: str, value):
-        """Return the value converted to its kind, or raise ParameterError."""
+        """Return the value converted to its kind, or raise ParameterError.
+
+        Parameters
+        ----------
+        component : str
+            Component name, for the message.
+        value : float, int or str
+            The value to check (text is read by ``parse_decimal``).
+
+        Returns
+        -------
+        float, int or str
+            The value as its kind.
+
+        Raises
+        ------
+        ParameterError
+            Not a number, not finite, outside [min, max], or not an integer for an integer kind.
+        """
         if self.kind == "string":
             return str(value)
         if isinstance(value, str) and value.strip().lower().lstrip("+-") in ("nan", "inf", "infinity"):
@@ -76,7 +126,19 @@ class Param:
 
 @dataclass(frozen=True)
 class Port:
-    """An input or output signal (FMI Real, continuous)."""
+    """An input or output signal (FMI Real, continuous).
+
+    Parameters
+    ----------
+    name : str
+        Variable name.
+    unit : str, optional
+        FMI unit.
+    description : str, optional
+        One line for the modelDescription.
+    extrapolate : bool, optional
+        Whether an input may be extrapolated linearly within a step (default True).
+    """
 
     name: str
     unit: str = ""
@@ -86,7 +148,17 @@ class Port:
 
 @dataclass(frozen=True)
 class State:
-    """An internal continuous state, registered as an FMI local so get/set FMU state is exact."""
+    """An internal continuous state, registered as an FMI local so get/set FMU state is exact.
+
+    Parameters
+    ----------
+    name : str
+        Variable name.
+    unit : str, optional
+        FMI unit.
+    description : str, optional
+        One line for the modelDescription.
+    """
 
     name: str
     unit: str = ""
@@ -101,7 +173,18 @@ SUBSTEPS = Param("substeps", 1, "", 1, 1000,
 
 
 class Component(ABC):
-    """Base class. Subclasses set the declarations and implement the physics."""
+    """Base class. Subclasses set the declarations and implement the physics.
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``), checked; the rest keep their defaults.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name or a bad value.
+    """
 
     NAME = "Component"
     DESCRIPTION = ""
@@ -126,10 +209,32 @@ class Component(ABC):
     # ---- declarations -------------------------------------------------------------------
     @classmethod
     def parameter_specs(cls) -> tuple[Param, ...]:
+        """The declared parameters plus ``input_extrapolation`` and ``substeps``.
+
+        Returns
+        -------
+        tuple of Param
+        """
         return tuple(cls.PARAMETERS) + (EXTRAPOLATION, SUBSTEPS)
 
     @classmethod
     def parameter_spec(cls, name: str) -> Param:
+        """The declaration of one parameter.
+
+        Parameters
+        ----------
+        name : str
+            Parameter name.
+
+        Returns
+        -------
+        Param
+
+        Raises
+        ------
+        ParameterError
+            If the component has no such parameter.
+        """
         for spec in cls.parameter_specs():
             if spec.name == name:
                 return spec
@@ -137,25 +242,57 @@ class Component(ABC):
 
     @classmethod
     def input_names(cls) -> list[str]:
+        """Returns
+        -------
+        list of str
+            Input names in INPUTS order.
+        """
         return [p.name for p in cls.INPUTS]
 
     @classmethod
     def output_names(cls) -> list[str]:
+        """Returns
+        -------
+        list of str
+            Output names in OUTPUTS order.
+        """
         return [p.name for p in cls.OUTPUTS]
 
     def set_parameters(self, values: dict) -> None:
-        """Check and store parameter values; call setup() afterwards to apply them."""
+        """Check and store parameter values; call setup() afterwards to apply them.
+
+        Parameters
+        ----------
+        values : dict
+            Name -> value (text or number).
+
+        Raises
+        ------
+        ParameterError
+            For an unknown name or a bad value.
+        """
         for name, value in values.items():
             self.p[name] = self.parameter_spec(name).check(self.NAME, value)
 
     def check_parameters(self) -> None:
-        """Re-check every value against its range (the FMU calls it at initialisation)."""
+        """Re-check every value against its range (the FMU calls it at initialisation), then the
+        cross-parameter checks.
+
+        Raises
+        ------
+        ParameterError
+        """
         for spec in self.parameter_specs():
             self.p[spec.name] = spec.check(self.NAME, self.p[spec.name])
         self.check_consistency()
 
     def check_consistency(self) -> None:
-        """Cross-parameter checks; raise ParameterError. Override where needed."""
+        """Cross-parameter checks; override where needed.
+
+        Raises
+        ------
+        ParameterError
+        """
 
     # ---- physics hooks ------------------------------------------------------------------
     def setup(self) -> None:
@@ -171,23 +308,83 @@ class Component(ABC):
     def input_start_values(self) -> list[float]:
         """FMI start values of the inputs: those that hold the component at rest with its
         current parameters, so that it sits still when run alone, or by a master that sets no
-        input in initialisation mode. Zero (no motion, no load) unless a component says so."""
+        input in initialisation mode. Zero (no motion, no load) unless a component says so.
+
+        Returns
+        -------
+        list of float
+            In INPUTS order.
+        """
         return [0.0] * len(self.INPUTS)
 
     def initialize(self, t0: float, u: list[float]) -> None:
-        """Called once with the inputs at the start time, after parameters are final."""
+        """Called once with the inputs at the start time, after parameters are final.
+
+        Parameters
+        ----------
+        t0 : float
+            Start time (s).
+        u : list of float
+            Inputs, in INPUTS order.
+        """
         self._u_prev = list(u)
 
     def derivatives(self, t: float, x: list[float], u: list[float]) -> list[float]:
+        """dx/dt of the continuous form (none by default).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : list of float
+            States, in STATES order.
+        u : list of float
+            Inputs, in INPUTS order.
+
+        Returns
+        -------
+        list of float
+            dx/dt, in STATES order.
+        """
         return []
 
     @abstractmethod
     def output_map(self, t: float, x: list[float], u: list[float]) -> list[float]:
-        """The outputs (in OUTPUTS order) at time t for states x and inputs u."""
+        """The outputs at time t for states x and inputs u.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : list of float
+            States, in STATES order.
+        u : list of float
+            Inputs, in INPUTS order.
+
+        Returns
+        -------
+        list of float
+            In OUTPUTS order.
+        """
 
     # ---- stepping (used by the FMU glue) ------------------------------------------------
     def input_rates(self, h: float, u: list[float]) -> list[float]:
-        """Per-input slope for linear extrapolation over the coming step."""
+        """Per-input slope (u − u_prev)/h for linear extrapolation over the coming step; zero
+        without a previous sample, with ``input_extrapolation`` = 0, or for inputs that do not
+        extrapolate.
+
+        Parameters
+        ----------
+        h : float
+            Step length (s).
+        u : list of float
+            Inputs at the step start.
+
+        Returns
+        -------
+        list of float
+            Slopes, in INPUTS order.
+        """
         prev = self._u_prev
         if prev is None or not self.p["input_extrapolation"] or h <= 0.0:
             return [0.0] * len(u)
@@ -202,7 +399,16 @@ class Component(ABC):
                 for a, b, port in zip(u, prev, self.INPUTS)]
 
     def do_step(self, t: float, h: float, u: list[float]) -> None:
-        """Advance the states from t to t+h with inputs u sampled at t (classic RK4)."""
+        """Advance the states from t to t+h with inputs u sampled at t (classic RK4, ``substeps``
+        sub-steps, inputs u + r·τ within the step).
+
+        Parameters
+        ----------
+        t, h : float
+            Step start and length (s).
+        u : list of float
+            Inputs at t.
+        """
         r = self.input_rates(h, u)
         n = self.p["substeps"]
         dt = h / n
@@ -240,7 +446,17 @@ class Component(ABC):
         self._lazy_rate = True
 
     def extrapolated_inputs(self, u: list[float]) -> list[float]:
-        """The inputs as the step just taken saw them at its end (u + r·h)."""
+        """The inputs as the step just taken saw them at its end (u + r·h).
+
+        Parameters
+        ----------
+        u : list of float
+            The inputs the step was taken with.
+
+        Returns
+        -------
+        list of float
+        """
         if self._lazy_rate:
             prev = self._u_pp
             if prev is None or not self.p["input_extrapolation"]:
@@ -253,12 +469,39 @@ class Component(ABC):
         return [a + b * h for a, b in zip(u, r)]
 
     def outputs(self, t: float, u: list[float]) -> list[float]:
+        """``output_map`` at the current states.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        u : list of float
+            Inputs.
+
+        Returns
+        -------
+        list of float
+            In OUTPUTS order.
+        """
         return self.output_map(t, self.x, u)
 
     def step_outputs(self, t: float, h: float, u: list[float]) -> list[float]:
         """One communication step as the FMU takes it: ``do_step(t, h, u)``, then the outputs
         at t + h with the inputs as the step saw them at its end. Components may override it
-        with a cheaper equivalent (LinearSteppingMixin: one matrix product for both)."""
+        with a cheaper equivalent (LinearSteppingMixin: one matrix product for both).
+
+        Parameters
+        ----------
+        t, h : float
+            Step start and length (s).
+        u : list of float
+            Inputs at t.
+
+        Returns
+        -------
+        list of float
+            Outputs at t + h, in OUTPUTS order.
+        """
         self.do_step(t, h, u)
         return self.outputs(t + h, self.extrapolated_inputs(u))
 
@@ -269,6 +512,20 @@ class LinearStepper:
 
     With u(τ) = u_k + r·τ: x(h) = Φ x + Γ0 u_k + Γ1 r, from the exponential of the
     augmented matrix [[A, B, 0], [0, 0, I], [0, 0, 0]]·h (numpy only, so FMUs need no scipy).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        System matrix.
+    B : array_like, shape (n, m)
+        Input matrix.
+    h : float
+        Step length (s).
+
+    Attributes
+    ----------
+    phi, gamma0, gamma1 : numpy.ndarray
+        Φ (n, n), Γ0 and Γ1 (n, m).
     """
 
     A: object
@@ -293,6 +550,22 @@ class LinearStepper:
         self.gamma1 = E[:n, n + m:].copy()
 
     def step(self, x, u, r):
+        """x(h) = Φ x + Γ0 u + Γ1 r.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            States at the step start.
+        u : array_like, shape (m,)
+            Inputs at the step start.
+        r : array_like, shape (m,)
+            Input slopes over the step (1/s).
+
+        Returns
+        -------
+        numpy.ndarray
+            States at the step end.
+        """
         return self.phi @ x + self.gamma0 @ u + self.gamma1 @ r
 
 
@@ -300,6 +573,15 @@ def expm(M):
     """Matrix exponential by scaling and squaring with a Taylor series (numpy only).
 
     Accurate to round-off for the well-scaled matrices of a step (tested against scipy).
+
+    Parameters
+    ----------
+    M : array_like, shape (n, n)
+
+    Returns
+    -------
+    numpy.ndarray
+        e^M.
     """
     import numpy as np
     M = np.asarray(M, float)

@@ -136,8 +136,9 @@ class WireRope(_RopeZ):
 
     def output_map(self, t, x, u):
         """``IsolatorBase.output_map`` with ``_local_force`` inlined and unrolled over the
-        three axes, constants precomputed (docs/design.md §8): 2-3 times faster, held
-        bit-equal to the readable law by tests/test_isolator_records.py.
+        three axes, constants precomputed (docs/design.md §8): 1.8 times as fast (2.8 with
+        Bouc-Wen; measured per call), held bit-equal to the readable law by
+        tests/test_isolator_records.py.
 
         Parameters and returns as ``IsolatorBase.output_map``.
         """
