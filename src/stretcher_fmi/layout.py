@@ -26,7 +26,13 @@ DEFAULT_MOUNTS = ((0.95, 0.275), (0.95, -0.275), (-0.95, 0.275), (-0.95, -0.275)
 
 def mount_layout_params():
     """The mount layout parameters (`mount{i}_dx`, `mount{i}_dy`), one set shared by Vehicle,
-    Isolator and Occupant."""
+    Isolator and Occupant.
+
+    Returns
+    -------
+    list of Param
+        ``mount{i}_dx`` (forward) and ``mount{i}_dy`` (left) of the stretcher centre (m).
+    """
     from .component import Param
     out = []
     for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, start=1):
@@ -45,6 +51,22 @@ def static_mount_loads(mount_dx, mount_dy, total_mass, cg_dx=0.0, cg_dy=0.0, g=9
     The minimum-norm solution lies in the row space of the balance equations, i.e. it has
     the form L_i = k·(z + φ·dy_i − θ·dx_i): the loads of a rigid deck on equal-stiffness
     mounts. With three non-collinear mounts it is the unique statically determinate answer.
+
+    Parameters
+    ----------
+    mount_dx, mount_dy : sequence of float
+        Mount positions from the layout origin (m).
+    total_mass : float
+        Supported mass (kg).
+    cg_dx, cg_dy : float, optional
+        Its centre of gravity from the origin (m, default 0).
+    g : float, optional
+        Gravity (m/s², default 9.81).
+
+    Returns
+    -------
+    list of float
+        L_i per mount (N).
     """
     dx = np.asarray(mount_dx, float).ravel()
     dy = np.asarray(mount_dy, float).ravel()
@@ -78,6 +100,8 @@ class LinearSteppingMixin:
     [x; u; u_prev; 1], so the state, the outputs and any check rows (``_check_rows``) come
     from ONE product with the stacked matrix [[W], [C·W + (0, 2D, −D, d)], [K]]. A step the
     check rows refuse, or of a non-positive size, is taken by Component.do_step.
+
+    Mixed into a ``Component``; it takes no constructor parameters of its own.
     """
 
     _LIN_CACHE_SIZE = 8
@@ -168,7 +192,19 @@ class LinearSteppingMixin:
 def probe_affine(f, n, m, stack=False):
     """(A, B, b) of an affine f(x, u) -> list, exact column by column (f(e_j) − f(0)).
 
-    With stack=True returns the single matrix [A B b].
+    Parameters
+    ----------
+    f : callable
+        f(x, u) -> list of float, affine in x and u.
+    n, m : int
+        Lengths of x and u.
+    stack : bool, optional
+        Return the single matrix [A B b] instead (default False).
+
+    Returns
+    -------
+    tuple of numpy.ndarray or numpy.ndarray
+        (A, B, b), or [A B b] with stack=True.
     """
     zx, zu = [0.0] * n, [0.0] * m
     f0 = np.array(f(zx, zu), float)

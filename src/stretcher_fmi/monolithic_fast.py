@@ -57,7 +57,23 @@ def _isolator_jacobian(sys_, t0):
 
 
 def step_matrix(sys_, h, f0, J):
-    """The (n + n_ui) × (2n + 16 + 2m + 1) matrix of one step (module docstring)."""
+    """The (n + n_ui) × (2n + 16 + 2m + 1) matrix of one step (module docstring).
+
+    Parameters
+    ----------
+    sys_ : CoupledSystem
+        The coupled chain.
+    h : float
+        Step (s).
+    f0, J : numpy.ndarray
+        Isolator forces at the start and their Jacobian (``_isolator_jacobian``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Maps [z_k; z_k−1; road_k; road_k+1; f_k; f_k−1; 1] to the next states, the next
+    isolator inputs and the tyre-contact check rows.
+    """
     n = sys_.nv + sys_.no
     m = len(sys_._force_idx)
     W = sys_._W                       # columns [z (n); road (8); f (m); 1]
@@ -98,7 +114,23 @@ def step_matrix(sys_, h, f0, J):
 
 
 def simulate_fast(sys_, t_out, substeps: int = 1):
-    """States at t_out (uniform grid) and the isolator outputs there: (X, YI, ROAD)."""
+    """Exact linear steps of the chain with the nonlinear isolator forces held linear over each
+    step; a tyre lift-off step is taken by RK4 of the full right-hand side.
+
+    Parameters
+    ----------
+    sys_ : CoupledSystem
+        The coupled chain, initialised.
+    t_out : array_like
+        Uniform output times (s).
+    substeps : int, optional
+        Steps per output interval (default 1).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (X states, YI isolator outputs, ROAD road outputs), one row per t_out.
+    """
     n = sys_.nv + sys_.no
     iso, road_c = sys_.isolator, sys_.road
     nout = len(t_out)
@@ -174,7 +206,20 @@ def _rk4_step(sys_, t, h, z, xi):
 
 
 def output_table(sys_, X, YI, R):
-    """Outputs of every component (columns as CoupledSystem.labels()) from simulate_fast."""
+    """Outputs of every component from ``simulate_fast``.
+
+    Parameters
+    ----------
+    sys_ : CoupledSystem
+        The coupled chain.
+    X, YI, R : numpy.ndarray
+        As returned by ``simulate_fast``.
+
+    Returns
+    -------
+    numpy.ndarray
+        One row per time, columns as ``CoupledSystem.labels()``.
+    """
     nv, n = sys_.nv, sys_.nv + sys_.no
     F = YI[:, sys_._force_idx]
     one = np.ones((len(X), 1))

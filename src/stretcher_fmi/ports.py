@@ -11,11 +11,33 @@ WHEELS = ("fl", "fr", "rl", "rr")
 
 
 def road_outputs() -> list[str]:
+    """Road outputs: wheel displacements, then their rates.
+
+    Returns
+    -------
+    list of str
+        ``wheel_{fl,fr,rl,rr}_z``, then ``wheel_{…}_vz``.
+    """
     return [f"wheel_{w}_z" for w in WHEELS] + [f"wheel_{w}_vz" for w in WHEELS]
 
 
 def mount_motion(prefix: str, n: int = N_MOUNTS, accel: bool = False) -> list[str]:
-    """e.g. mount1_x, mount1_y, mount1_z, mount1_vx, ... per mount, in mount order."""
+    """Motion signal names per mount, in mount order: e.g. mount1_x, mount1_y, mount1_z,
+    mount1_vx, ….
+
+    Parameters
+    ----------
+    prefix : str
+        Name stem (``mount``, ``base``, ``top``).
+    n : int, optional
+        Number of mounts (default N_MOUNTS).
+    accel : bool, optional
+        Also the accelerations ``{prefix}{i}_ax/ay/az`` (default False).
+
+    Returns
+    -------
+    list of str
+    """
     names = []
     for i in range(1, n + 1):
         names += [f"{prefix}{i}_{a}" for a in AXES]
@@ -26,17 +48,53 @@ def mount_motion(prefix: str, n: int = N_MOUNTS, accel: bool = False) -> list[st
 
 
 def mount_forces(prefix: str = "force", n: int = N_MOUNTS, style: str = "isolator") -> list[str]:
-    """Isolator style force1_x..; vehicle style mount1_fx.."""
+    """Force signal names per mount: isolator style force1_x..; vehicle style mount1_fx..
+
+    Parameters
+    ----------
+    prefix : str, optional
+        Name stem of the isolator style (default ``force``).
+    n : int, optional
+        Number of mounts (default N_MOUNTS).
+    style : {"isolator", "vehicle"}, optional
+        Naming style (default "isolator").
+
+    Returns
+    -------
+    list of str
+    """
     if style == "vehicle":
         return [f"mount{i}_f{a}" for i in range(1, n + 1) for a in AXES]
     return [f"{prefix}{i}_{a}" for i in range(1, n + 1) for a in AXES]
 
 
 def isolator_inputs(n: int = N_MOUNTS) -> list[str]:
+    """Isolator inputs: floor-end motion ``base{i}_*``, then deck-end motion ``top{i}_*``.
+
+    Parameters
+    ----------
+    n : int, optional
+        Number of mounts (default N_MOUNTS).
+
+    Returns
+    -------
+    list of str
+    """
     return mount_motion("base", n) + mount_motion("top", n)
 
 
 def isolator_outputs(n: int = N_MOUNTS) -> list[str]:
+    """Isolator outputs: ``force{i}_x/y/z``, ``defl{i}_x/y/z``, ``limiter{i}_contact``.
+
+    Parameters
+    ----------
+    n : int, optional
+        Number of mounts (default N_MOUNTS).
+
+    Returns
+    -------
+    list of str
+    """
     names = mount_forces("force", n)
     names += [f"defl{i}_{a}" for i in range(1, n + 1) for a in AXES]
     names += [f"limiter{i}_contact" for i in range(1, n + 1)]

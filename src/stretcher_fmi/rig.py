@@ -52,7 +52,17 @@ _SAMPLES_PER_PERIOD = 32
 
 
 def smoothstep(s):
-    """Quintic smoothstep 10s³ − 15s⁴ + 6s⁵ and its first two derivatives (s clamped)."""
+    """Quintic smoothstep 10s³ − 15s⁴ + 6s⁵ and its first two derivatives (s clamped to [0, 1]).
+
+    Parameters
+    ----------
+    s : float
+
+    Returns
+    -------
+    tuple of float
+        (w, dw/ds, d²w/ds²).
+    """
     if s <= 0.0:
         return 0.0, 0.0, 0.0
     if s >= 1.0:
@@ -63,7 +73,20 @@ def smoothstep(s):
 
 
 def fade_in(tau, T):
-    """Window w(τ) rising 0 → 1 over [0, T] and its derivatives w', w''."""
+    """Window w(τ) rising 0 → 1 over [0, T] (``smoothstep`` of τ/T) and its derivatives.
+
+    Parameters
+    ----------
+    tau : float
+        Time since the start (s).
+    T : float
+        Fade length (s); ≤ 0 gives a step at τ = 0.
+
+    Returns
+    -------
+    tuple of float
+        (w, w' in 1/s, w'' in 1/s²).
+    """
     if T <= 0.0:
         return (1.0, 0.0, 0.0) if tau >= 0.0 else (0.0, 0.0, 0.0)
     w, d1, d2 = smoothstep(tau / T)
@@ -71,7 +94,24 @@ def fade_in(tau, T):
 
 
 def read_psd_csv(path):
-    """Rows (freq Hz, one-sided PSD (m/s²)²/Hz) from a CSV file; a header line is skipped."""
+    """Rows (freq Hz, one-sided PSD (m/s²)²/Hz) from a CSV file; a header line is skipped.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (f in Hz, increasing from ≥ 0; G ≥ 0 in (m/s²)²/Hz).
+
+    Raises
+    ------
+    ParameterError
+        ``psd_file``: unreadable, not 'freq,psd' rows, non-finite values, or fewer than two
+        increasing rows.
+    """
     try:
         with open(path, newline="") as fh:
             rows = list(csv.reader(fh))
@@ -164,7 +204,18 @@ class Rig(Component):
         return path
 
     def psd(self, f):
-        """One-sided acceleration PSD G(f) used by signal 2 ((m/s²)²/Hz)."""
+        """One-sided acceleration PSD G(f) used by signal 2.
+
+        Parameters
+        ----------
+        f : float or array_like
+            Frequency (Hz).
+
+        Returns
+        -------
+        float or numpy.ndarray
+            G(f) ((m/s²)²/Hz).
+        """
         p = self.p
         f = np.asarray(f, float)
         if str(p["psd_file"]).strip():
@@ -250,7 +301,18 @@ class Rig(Component):
 
     # ---- signals -------------------------------------------------------------------------
     def motion(self, t):
-        """Table displacement, velocity and acceleration along the axis at time t."""
+        """Table displacement, velocity and acceleration along the axis at time t.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+
+        Returns
+        -------
+        tuple of float
+            (d in m, v in m/s, a in m/s²).
+        """
         p = self.p
         tau = t - p["t_start"]
         if tau < 0.0:

@@ -45,7 +45,19 @@ MIN_SAMPLES = 16
 
 @dataclass
 class AxleRecord:
-    """Four axle channels on a uniform time grid t = k·dt (k = 0..N−1), order fl, fr, rl, rr."""
+    """Four axle channels on a uniform time grid t = k·dt (k = 0..N−1), order fl, fr, rl, rr.
+
+    Attributes
+    ----------
+    dt : float
+        Sample interval (s).
+    z, vz : numpy.ndarray, shape (4, N)
+        Displacement (m) and velocity (m/s) per channel.
+    path : str
+        The file read.
+    kind : str
+        What its channels held (acceleration or displacement).
+    """
 
     dt: float
     z: np.ndarray   # (4, N) displacement, m
@@ -55,13 +67,30 @@ class AxleRecord:
 
     @property
     def duration(self) -> float:
+        """Returns
+        -------
+        float
+            (N − 1)·dt (s).
+        """
         return (self.z.shape[1] - 1) * self.dt
 
 
 def integrate_acceleration(a, dt: float, highpass: float = 0.3):
-    """Velocity and displacement of acceleration samples `a` (last axis = time), drift-free.
+    """Velocity and displacement of acceleration samples, drift-free (method: module docstring).
 
-    See the module docstring for the method; returns (v, z) with the shape of `a`.
+    Parameters
+    ----------
+    a : array_like
+        Accelerations (m/s²); the last axis is time.
+    dt : float
+        Sample interval (s).
+    highpass : float, optional
+        High-pass corner of the integration (Hz, default 0.3).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (v in m/s, z in m), each with the shape of ``a``.
     """
     a = np.asarray(a, float)
     a = a - a.mean(axis=-1, keepdims=True)
@@ -136,6 +165,19 @@ def load_axle_csv(path, kind: str = "acceleration", highpass: float = 0.3) -> Ax
     Raises InputError naming the file (and column/line) for: unreadable file, missing or
     ambiguous column, wrong field count, non-numeric, NaN/inf, non-increasing or non-uniform
     time, too few samples, or a record too short for the high-pass.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV (time, fl, fr, rl, rr).
+    kind : {"acceleration", "displacement"}, optional
+        What the channels hold (default "acceleration", integrated).
+    highpass : float, optional
+        High-pass corner of the integration (Hz, default 0.3).
+
+    Returns
+    -------
+    AxleRecord
     """
     source = str(path)
     if kind not in KINDS:
