@@ -12,11 +12,24 @@ class StretcherError(Exception):
     exit_code = 1
 
     def one_line(self) -> str:
+        """Returns
+        -------
+        str
+            The message with every run of white space (newlines too) as one blank.
+        """
         return " ".join(str(self).split())
 
 
 class InputError(StretcherError, ValueError):
-    """Bad user input: a wrong file, a missing column, a value out of range."""
+    """Bad user input: a wrong file, a missing column, a value out of range.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong.
+    source : str, optional
+        The file or input it concerns.
+    """
 
     exit_code = 2
 
@@ -30,7 +43,15 @@ EXTRAS = {"distributed": "studies", "dask": "studies", "libcosimpy": "test"}
 
 
 class MissingModuleError(InputError):
-    """A third-party module is not installed: says what to install (exit 2, before any work)."""
+    """A third-party module is not installed: says what to install (exit 2, before any work).
+
+    Parameters
+    ----------
+    module : str
+        The module's import name.
+    needed_for : str, optional
+        What needs it.
+    """
 
     def __init__(self, module: str, needed_for: str | None = None):
         self.module = module.split(".")[0]
@@ -42,7 +63,17 @@ class MissingModuleError(InputError):
 
 
 class ParameterError(InputError):
-    """A parameter value outside its declared range, or unknown."""
+    """A parameter value outside its declared range, or unknown.
+
+    Parameters
+    ----------
+    component : str
+        Component (or instance) name.
+    name : str
+        Parameter name.
+    message : str
+        What is wrong with it, e.g. "= 5 is outside its range [0, 1]".
+    """
 
     def __init__(self, component: str, name: str, message: str):
         self.component = component
@@ -51,7 +82,21 @@ class ParameterError(InputError):
 
 
 class SimulationError(StretcherError, RuntimeError):
-    """A run failed: names the component, the FMI call and the time."""
+    """A run failed: names the component, the FMI call and the time.
+
+    Parameters
+    ----------
+    message : str
+        What went wrong.
+    component : str, optional
+        Instance name.
+    call : str, optional
+        The FMI call (e.g. "fmi2DoStep").
+    time : float, optional
+        Simulation time (s).
+    status : str, optional
+        The FMI status returned.
+    """
 
     exit_code = 1
 

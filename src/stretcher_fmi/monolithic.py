@@ -60,7 +60,23 @@ def _build(cls, params: dict):
 
 
 class CoupledSystem:
-    """The four components and their wiring, with the RHS of the coupled ODE."""
+    """The four components and their wiring, with the RHS of the coupled ODE.
+
+    Parameters
+    ----------
+    params : dict
+        Instance name -> {parameter: value} (``Road``, ``Vehicle``, ``Isolator``,
+        ``Occupant``), as orchestrator.cosim.scenario.parameters_for returns it.
+    isolator : str, optional
+        Isolator variant, a key of ``isolators.VARIANTS`` (default "WireRope").
+    t0 : float, optional
+        Start time (s, default 0).
+
+    Raises
+    ------
+    KeyError
+        For an unknown isolator variant.
+    """
 
     def __init__(self, params: dict[str, dict], isolator: str = "WireRope", t0: float = 0.0):
         if isolator not in VARIANTS:
@@ -155,7 +171,17 @@ class CoupledSystem:
         self._tyre = (veh.static_tyre_loads(), veh.p["tyre_k"], veh.p["tyre_c"])
 
     def state_index(self, label: str) -> int:
-        """Index in the coupled state of "Instance.state" (e.g. "Occupant.deck_z")."""
+        """Index in the coupled state of "Instance.state" (e.g. "Occupant.deck_z").
+
+        Parameters
+        ----------
+        label : str
+            "Instance.state".
+
+        Returns
+        -------
+        int
+        """
         inst, _, name = label.partition(".")
         offset = {"Vehicle": 0, "Occupant": self.nv, "Isolator": self.nv + self.no}
         if inst not in offset:
@@ -166,12 +192,37 @@ class CoupledSystem:
         return offset[inst] + names.index(name)
 
     def split(self, x):
+        """The coupled state as the three components' state lists.
+
+        Parameters
+        ----------
+        x : array_like
+            Coupled state.
+
+        Returns
+        -------
+        tuple of list of float
+            (Vehicle x, Occupant x, Isolator x).
+        """
         nv, no = self.nv, self.no
         x = list(map(float, x))
         return x[:nv], x[nv:nv + no], x[nv + no:]
 
     def rhs(self, t, x):
-        """d/dt [Vehicle x, Occupant x, Isolator x] with the exact coupling forces."""
+        """d/dt [Vehicle x, Occupant x, Isolator x] with the exact coupling forces.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : array_like
+            Coupled state [Vehicle x, Occupant x, Isolator x].
+
+        Returns
+        -------
+        list of float
+            dx/dt.
+        """
         xv, xo, xi = self.split(x)
         road = self.road.output_map(t, [], [])
         yv, yo = self._motion_outputs(t, xv, xo, road)
@@ -186,7 +237,20 @@ class CoupledSystem:
     def rhs_fast(self, t, x):
         """As ``rhs``, with the linear Vehicle and Occupant as one matrix product (the
         isolator stays its own Python code). Falls back to ``rhs`` while a tyre is off the
-        road (the only nonlinearity of a symmetric-damper vehicle)."""
+        road (the only nonlinearity of a symmetric-damper vehicle).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : array_like
+            Coupled state [Vehicle x, Occupant x, Isolator x].
+
+        Returns
+        -------
+        numpy.ndarray
+            dx/dt.
+        """
         n = self.nv + self.no
         xl = x.tolist() if isinstance(x, np.ndarray) else list(x)
         road = self.road.output_map(t, [], [])
@@ -205,7 +269,20 @@ class CoupledSystem:
         return d
 
     def outputs(self, t, x) -> dict[str, list[float]]:
-        """Every output of every component at (t, x), keyed by instance."""
+        """Every output of every component at (t, x), keyed by instance.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : array_like
+            Coupled state [Vehicle x, Occupant x, Isolator x].
+
+        Returns
+        -------
+        dict
+            Instance name -> outputs in its OUTPUTS order.
+        """
         xv, xo, xi = self.split(x)
         road = self.road.output_map(t, [], [])
         yv, yo = self._motion_outputs(t, xv, xo, road)
@@ -218,8 +295,20 @@ class CoupledSystem:
                 "Isolator": yi}
 
     def output_table(self, t, X) -> np.ndarray:
-        """Outputs of every component (columns as ``labels()``) at times t (n,), states X
-        (n, n_states). The linear Vehicle and Occupant outputs as matrix products."""
+        """Outputs of every component at times t, states X. The linear Vehicle and Occupant outputs
+        as matrix products.
+
+        Parameters
+        ----------
+        t : numpy.ndarray, shape (n,)
+            Times (s).
+        X : numpy.ndarray, shape (n, n_states)
+            Coupled states.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, len(labels()))
+        """
         t = np.asarray(t, float)
         X = np.asarray(X, float)
         if not self.fast:
@@ -240,11 +329,22 @@ class CoupledSystem:
         return np.hstack([road, yv, iso, yo])
 
     def labels(self) -> list[str]:
+        """Returns
+        -------
+        list of str
+            "Instance.output" of every component, in the column order of ``output_table``.
+        """
         return [f"{name}.{n}" for name, comp in self.names.items() for n in comp.output_names()]
 
     def max_step_hint(self) -> float:
         """The time one road table cell lasts (the excitation is one cubic per cell, its
-        second derivative jumps at the nodes), at most MAX_STEP."""
+        second derivative jumps at the nodes), at most MAX_STEP.
+
+        Returns
+        -------
+        float
+            Step bound (s).
+        """
         _, d = self.road.grid  # s for a CSV replay, m of travel otherwise
         cell = d if self.road.p["road_type"] == 3 else d / (self.road.p["speed_kmh"] / 3.6)
         return min(cell, MAX_STEP)
@@ -273,17 +373,43 @@ def simulate_monolithic(params: dict[str, dict], duration: float, output_dt: flo
                         max_step: float | None = None, method: str = "DOP853",
                         fixed_step: float = 1e-4, t0: float = 0.0,
                         x0_offset: dict[str, float] | None = None, fast_step: float = 1e-3):
-    """Solve the coupled chain; return (t, signals) with signals keyed "Instance.output".
+    """Solve the coupled chain as one ODE.
 
-    params: instance name -> {parameter: value}, as orchestrator.cosim.scenario.parameters_for
-    returns it. t = t0 + k·output_dt, k = 0..round(duration/output_dt). method: a solve_ivp
-    method ("DOP853", "RK45", "Radau", ...) with rtol/atol and max_step (default: one road
-    table cell), or "fixed" for classic RK4 at `fixed_step` (a cross-check; slower than
-    DOP853), or "fast" for screening (``monolithic_fast``: exact steps of the linear Vehicle
-    and Occupant with the isolator linearised inside them, its residual extrapolated; steps
-    of at most `fast_step`; falls back to DOP853 for asymmetric dampers). x0_offset
-    ("Instance.state" -> value) displaces the start from the static equilibrium after
-    initialisation (free-response tests); the static references stay.
+    Parameters
+    ----------
+    params : dict
+        Instance name -> {parameter: value}, as orchestrator.cosim.scenario.parameters_for
+        returns it.
+    duration, output_dt : float
+        Span and output interval (s): t = t0 + k·output_dt, k = 0..round(duration/output_dt).
+    isolator : str, optional
+        Isolator variant (default "WireRope").
+    rtol, atol : float, optional
+        solve_ivp tolerances (default 1e-8, 1e-10).
+    max_step : float, optional
+        solve_ivp step bound (default: one road table cell, ``max_step_hint``).
+    method : str, optional
+        A solve_ivp method ("DOP853" default, "RK45", "Radau", ...), or "fixed" for classic
+        RK4 at `fixed_step` (a cross-check; slower than DOP853), or "fast" for screening
+        (``monolithic_fast``: exact steps of the linear Vehicle and Occupant with the isolator
+        linearised inside them, its residual extrapolated; steps of at most `fast_step`; falls
+        back to DOP853 for asymmetric dampers).
+    fixed_step : float, optional
+        RK4 step of method "fixed" (s, default 1e-4).
+    t0 : float, optional
+        Start time (s, default 0).
+    x0_offset : dict, optional
+        "Instance.state" -> value added to the start after initialisation (free-response
+        tests); the static references stay.
+    fast_step : float, optional
+        Largest step of method "fast" (s, default 1e-3).
+
+    Returns
+    -------
+    t : numpy.ndarray
+        Output times (s).
+    signals : dict
+        "Instance.output" -> numpy.ndarray over t.
     """
     sys_ = CoupledSystem(params, isolator, t0)
     f = sys_.rhs_fast if sys_.fast else sys_.rhs
