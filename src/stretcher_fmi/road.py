@@ -98,7 +98,13 @@ def _port(name: str) -> Port:
 
 
 class Road(Component):
-    """Road excitation under the four wheels (module docstring)."""
+    """Road excitation under the four wheels (module docstring).
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
 
     NAME = "Road"
     DESCRIPTION = ("Road elevation and rate under four wheels: ISO 8608 random road, bump, "
@@ -229,7 +235,20 @@ class Road(Component):
         return self.output_map(t + h, self.x, u)
 
     def output_map(self, t, x, u):
-        """[z_fl, z_fr, z_rl, z_rr, vz_fl, vz_fr, vz_rl, vz_rr] at time t (O(1))."""
+        """[z_fl, z_fr, z_rl, z_rr, vz_fl, vz_fr, vz_rl, vz_rr] at time t (O(1)).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x, u : list
+            Empty (no states, no inputs).
+
+        Returns
+        -------
+        list of float
+            Wheel displacements (m), then their rates (m/s).
+        """
         c0, w, rear, ncell, tf, tr = self._eval
         uf = c0 + t * w
         ur = uf - rear
@@ -286,7 +305,23 @@ _PRESETS.update({c.lower(): {"road_type": RANDOM, "road_class": k + 1}
 def road_preset(name: str) -> dict:
     """Road parameters of a named case: 'gravel' (class C, 40 km/h), 'asphalt' (class B,
     60 km/h), 'bump', 'pit', 'flat', or an ISO 8608 class letter 'A'..'H' (random road of
-    that class). Parameters not in the dict keep their defaults. Case-insensitive."""
+    that class). Parameters not in the dict keep their defaults. Case-insensitive.
+
+    Parameters
+    ----------
+    name : str
+        The case.
+
+    Returns
+    -------
+    dict
+        Road parameter -> value.
+
+    Raises
+    ------
+    InputError
+        For an unknown name.
+    """
     key = str(name).strip().lower()
     if key not in _PRESETS:
         raise InputError(f"unknown road preset {name!r}; known: gravel, asphalt, bump, pit, "
@@ -298,7 +333,18 @@ def full_profile_time(params: dict) -> float:
     """Seconds from the start until every wheel runs on the full profile: a random road
     fades in over `fade_in` under the front wheels and the rear wheels start the same ramp
     wheelbase/v later; a CSV replay fades in all four channels together; bumps, pits and the
-    flat road have no fade-in (0)."""
+    flat road have no fade-in (0).
+
+    Parameters
+    ----------
+    params : dict
+        Road parameters (missing ones at their defaults).
+
+    Returns
+    -------
+    float
+        Time (s).
+    """
     p = {s.name: s.default for s in _PARAMS}
     p.update(params)
     if p["road_type"] == RANDOM:

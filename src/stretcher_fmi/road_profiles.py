@@ -66,18 +66,61 @@ def _class_letter(road_class) -> str:
 
 
 def iso8608_gd0(road_class) -> float:
-    """Class geometric mean Gd(n0) in m³ (ISO 8608 table; class given as 1..8 or 'A'..'H')."""
+    """Class geometric mean Gd(n0) (ISO 8608 table, n0 = 0.1 cycle/m).
+
+    Parameters
+    ----------
+    road_class : int or str
+        ISO 8608 class, 1..8 or 'A'..'H'.
+
+    Returns
+    -------
+    float
+        Gd(n0) (m³).
+    """
     return ISO8608_GD0[_class_letter(road_class)]
 
 
 def iso8608_gd(n, road_class, waviness: float = 2.0):
-    """One-sided displacement PSD Gd(n) = Gd(n0)·(n/n0)^(−w) in m³ (n in cycle/m)."""
+    """One-sided displacement PSD Gd(n) = Gd(n0)·(n/n0)^(−w).
+
+    Parameters
+    ----------
+    n : float or array_like
+        Spatial frequency (cycle/m).
+    road_class : int or str
+        ISO 8608 class, 1..8 or 'A'..'H'.
+    waviness : float, optional
+        Exponent w (default 2).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Gd(n) (m³).
+    """
     n = np.asarray(n, float)
     return iso8608_gd0(road_class) * (n / N0) ** (-waviness)
 
 
 def coherency(n, track: float, kappa: float, exponent: float = 2.0):
-    """Left/right coherency ρ(n) = 1/(1 + (n·track/κ)^p) (the assumed model above)."""
+    """Left/right coherency ρ(n) = 1/(1 + (n·track/κ)^p) (the assumed model above).
+
+    Parameters
+    ----------
+    n : float or array_like
+        Spatial frequency (cycle/m).
+    track : float
+        Left-to-right wheel distance (m).
+    kappa : float
+        κ, the value of n·track at which ρ = 1/2.
+    exponent : float, optional
+        p (default 2).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        ρ in [0, 1].
+    """
     n = np.asarray(n, float)
     if kappa <= 0.0:
         return np.where(n == 0.0, 1.0, 0.0)
@@ -85,7 +128,16 @@ def coherency(n, track: float, kappa: float, exponent: float = 2.0):
 
 
 def fast_length(n: int) -> int:
-    """Smallest m ≥ n whose only prime factors are 2, 3, 5 (fast FFT sizes)."""
+    """Smallest m ≥ n whose only prime factors are 2, 3, 5 (fast FFT sizes).
+
+    Parameters
+    ----------
+    n : int
+
+    Returns
+    -------
+    int
+    """
     m = max(int(n), 1)
     while True:
         k = m
@@ -125,10 +177,26 @@ def _to_track(n_pts, n, spec, n_keep):
 
 
 def synthesize_track(length_m, dx, road_class, seed, n_min=0.011, n_max=2.83):
-    """One ISO 8608 track by harmonic superposition (inverse FFT, random phase).
+    """One ISO 8608 track by harmonic superposition (inverse FFT, random phase). The same seed
+    gives the left track of `synthesize_track_pair`.
 
-    Returns (x, z, dzdx): x = 0, dx, ... covering [0, length_m]; z in m; dzdx exact.
-    The same seed gives the left track of `synthesize_track_pair`.
+    Parameters
+    ----------
+    length_m : float
+        Length to cover (m).
+    dx : float
+        Grid spacing (m).
+    road_class : int or str
+        ISO 8608 class, 1..8 or 'A'..'H'.
+    seed : int
+        Seed of the random phases.
+    n_min, n_max : float, optional
+        Band synthesised (cycle/m, default 0.011 to 2.83).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (x, z, dzdx): x = 0, dx, ... covering [0, length_m] (m); z (m); dzdx exact.
     """
     n_pts, n, amp, band = _spectrum(length_m, dx, road_class, n_min, n_max)
     rng = np.random.default_rng(int(seed))
@@ -142,7 +210,17 @@ def synthesize_track_pair(length_m, dx, road_class, seed, track=1.7, kappa=0.25,
                           exponent=2.0, n_min=0.011, n_max=2.83):
     """Left and right ISO 8608 tracks with coherency ρ(n) (module docstring).
 
-    Returns (x, z_left, z_right, slope_left, slope_right).
+    Parameters
+    ----------
+    length_m, dx, road_class, seed, n_min, n_max
+        As in ``synthesize_track``.
+    track, kappa, exponent : float, optional
+        Of ``coherency`` (default 1.7 m, 0.25, 2).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (x, z_left, z_right, slope_left, slope_right).
     """
     n_pts, n, amp, band = _spectrum(length_m, dx, road_class, n_min, n_max)
     rng = np.random.default_rng(int(seed))
@@ -192,19 +270,64 @@ def _shape(xi, piece, height, length, shape):
 
 
 def bump_profile(x, height, length, start=0.0, shape=0):
-    """A bump of `height` (m) and `length` (m) starting at `start` (m): (z, dzdx) at x."""
+    """A bump of `height` and `length` starting at `start`.
+
+    Parameters
+    ----------
+    x : array_like
+        Travel (m).
+    height, length : float
+        Bump height and length along travel (m).
+    start : float, optional
+        Where it starts (m, default 0).
+    shape : int, optional
+        0 half-sine, 1 triangular, 2 haversine (1 − cos) (default 0).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (z in m, dz/dx) at x.
+    """
     xi = np.asarray(x, float) - start
     return _shape(xi, xi, height, length, shape)
 
 
 def pit_profile(x, depth, length, start=0.0, shape=0):
-    """A pit of `depth` (m, positive) — the bump mirrored downwards: (z, dzdx) at x."""
+    """A pit of `depth` (positive): the bump mirrored downwards.
+
+    Parameters
+    ----------
+    x, length, start, shape
+        As in ``bump_profile``.
+    depth : float
+        Pit depth (m, positive).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (z in m, dz/dx) at x.
+    """
     z, s = bump_profile(x, depth, length, start, shape)
     return -z, -s
 
 
 def obstacle_nodes(xi, height, length, shape):
-    """Nodal elevation and right/left one-sided slopes of a bump at travel xi (grid)."""
+    """Nodal elevation and right/left one-sided slopes of a bump at travel xi (grid).
+
+    Parameters
+    ----------
+    xi : array_like
+        Grid nodes (m), increasing.
+    height, length : float
+        Bump height and length (m).
+    shape : int
+        As in ``bump_profile``.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (z, slope to the right, slope to the left) per node.
+    """
     xi = np.asarray(xi, float)
     mid = np.empty_like(xi)
     mid[:-1] = 0.5 * (xi[:-1] + xi[1:])
@@ -219,7 +342,21 @@ def obstacle_nodes(xi, height, length, shape):
 
 # ---- fade-in and tables ---------------------------------------------------------------------
 def fade_in(s, ramp):
-    """Cosine ramp w(s) and its derivative dw/ds over [0, ramp] (0 before, 1 after)."""
+    """Cosine ramp w(s) = (1 − cos(π·s/ramp))/2 and its derivative dw/ds over [0, ramp] (0
+    before, 1 after).
+
+    Parameters
+    ----------
+    s : array_like
+        Coordinate (m or s).
+    ramp : float
+        Ramp length; ≤ 0 gives a step at s = 0.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (w, dw/ds).
+    """
     s = np.asarray(s, float)
     if ramp <= 0.0:
         return np.where(s >= 0.0, 1.0, 0.0), np.zeros_like(s)
@@ -234,6 +371,20 @@ def hermite_cells(z, m_right, m_left, h):
 
     z(f) = a + f·(b + f·(c + f·d)); nodal values z, slope m_right at each cell's left node
     and m_left at its right node (per unit of the grid coordinate, spacing h).
+
+    Parameters
+    ----------
+    z : numpy.ndarray
+        Nodal values.
+    m_right, m_left : numpy.ndarray
+        One-sided nodal slopes.
+    h : float
+        Grid spacing.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (a, b, c, d), one entry per cell.
     """
     z0, z1 = z[:-1], z[1:]
     m0, m1 = m_right[:-1] * h, m_left[1:] * h
@@ -246,6 +397,15 @@ def cell_table(left, right):
     """Cells as a list of 8-tuples (a, b, c, d of the left channel, then of the right).
 
     A list of tuples is the fastest plain-Python layout to index once per wheel pair.
+
+    Parameters
+    ----------
+    left, right : tuple of numpy.ndarray
+        ``hermite_cells`` of each channel.
+
+    Returns
+    -------
+    list of tuple of float
     """
     cols = np.column_stack(list(left) + list(right))
     return [tuple(row) for row in cols.tolist()]
