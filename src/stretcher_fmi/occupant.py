@@ -71,7 +71,18 @@ def _seg_params(name, fn, zeta, what):
 
 
 def jacobian(rx, ry, rz):
-    """Rows dx, dy, dz of a deck-fixed point at (rx, ry, rz) w.r.t. q (9 columns)."""
+    """Rows dx, dy, dz of a deck-fixed point at (rx, ry, rz) w.r.t. q (9 columns): small
+    rotations, dx = x + θ·rz, dy = y − φ·rz, dz = z + φ·ry − θ·rx.
+
+    Parameters
+    ----------
+    rx, ry, rz : float
+        The point from the deck's reference (m).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 9)
+    """
     J = np.zeros((3, NQ))
     J[0, 0], J[0, 4] = 1.0, rz
     J[1, 1], J[1, 3] = 1.0, -rz
@@ -80,6 +91,14 @@ def jacobian(rx, ry, rz):
 
 
 class Occupant(LinearSteppingMixin, Component):
+    """Rigid stretcher deck (x, y, z, roll, pitch) with a recumbent patient: rigid mass or
+    head / torso-pelvis / legs segments (module docstring).
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
     NAME = "Occupant"
     DESCRIPTION = ("Rigid stretcher deck (x, y, z, roll, pitch) with a recumbent patient: "
                    "rigid mass or head / torso-pelvis / legs segments")
@@ -235,18 +254,40 @@ class Occupant(LinearSteppingMixin, Component):
 
     # ---- model ------------------------------------------------------------------------
     def linear_matrices(self):
-        """(A, B, b) of dx/dt = A x + B u + b (the whole model: it is linear)."""
+        """(A, B, b) of dx/dt = A x + B u + b (the whole model: it is linear).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+        """
         return self._abc
 
     def second_order_matrices(self):
-        """(M, C, K, QF, Qg): M q̈ + C q̇ + K q = QF·u + Qg."""
+        """(M, C, K, QF, Qg): M q̈ + C q̇ + K q = QF·u + Qg.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+        """
         return self.M, self.C, self.K, self.QF, self.Qg
 
     def total_mass(self) -> float:
+        """Returns
+        -------
+        float
+            Deck plus patient mass (kg).
+        """
         return self.p["deck_mass"] + self.p["patient_mass"]
 
     def static_mount_loads(self) -> list[float]:
-        """Vertical isolator force on the deck at each mount (N) that holds it at rest."""
+        """Vertical isolator force on the deck at each mount that holds it at rest
+        (``layout.static_mount_loads`` with the patient's centre of gravity).
+
+        Returns
+        -------
+        list of float
+            Per mount (N).
+        """
         p = self.p
         m = self.total_mass()
         return static_mount_loads([r[0] for r in self._mounts], [r[1] for r in self._mounts],
@@ -254,7 +295,10 @@ class Occupant(LinearSteppingMixin, Component):
                                   p["patient_mass"] * p["patient_dy"] / m, p["g"])
 
     def input_start_values(self) -> list[float]:
-        """The static preload: the vertical loads that hold deck and patient at rest."""
+        """The static preload: the vertical loads that hold deck and patient at rest.
+
+        Parameters and returns as ``Component.input_start_values``.
+        """
         loads = self.static_mount_loads()
         start = {f"force{i}_z": w for i, w in enumerate(loads, start=1)}
         return [start.get(name, 0.0) for name in self.input_names()]
@@ -265,12 +309,18 @@ class Occupant(LinearSteppingMixin, Component):
 
     # ---- stepping -----------------------------------------------------------------------
     def do_step(self, t, h, u):
-        """Exact step of the linear model for inputs linear over the step."""
+        """Exact step of the linear model for inputs linear over the step.
+
+        Parameters and returns as ``Component.do_step``.
+        """
         self.step_outputs(t, h, u)
 
     def step_outputs(self, t, h, u):
         """do_step + outputs at t + h (Component.step_outputs) as one matrix product
-        (LinearSteppingMixin._fast_step_outputs)."""
+        (LinearSteppingMixin._fast_step_outputs).
+
+        Parameters and returns as ``Component.step_outputs``.
+        """
         if h <= 0.0:
             Component.do_step(self, t, h, u)
             return self.outputs(t + h, self.extrapolated_inputs(u))

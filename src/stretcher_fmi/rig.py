@@ -52,7 +52,8 @@ _SAMPLES_PER_PERIOD = 32
 
 
 def smoothstep(s):
-    """Quintic smoothstep 10s³ − 15s⁴ + 6s⁵ and its first two derivatives (s clamped to [0, 1]).
+    """Quintic smoothstep 10s³ − 15s⁴ + 6s⁵ and its first two derivatives (s clamped to
+    [0, 1]).
 
     Parameters
     ----------
@@ -144,6 +145,14 @@ def read_psd_csv(path):
 
 
 class Rig(Component):
+    """Virtual shaker table: prescribed sine, log sweep or random floor motion (module
+    docstring).
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
     NAME = "Rig"
     DESCRIPTION = "Virtual shaker table: prescribed sine, log sweep or random floor motion"
     PARAMETERS = (
@@ -354,7 +363,10 @@ class Rig(Component):
         return m * N + [a if ax == 2 else 0.0]
 
     def do_step(self, t, h, u):
-        """No states: only the input bookkeeping of Component.do_step."""
+        """No states: only the input bookkeeping of Component.do_step.
+
+        Parameters and returns as ``Component.do_step``.
+        """
         self._u_prev = list(u)
         self._u_last_rate = None
         self._h_last = h

@@ -224,13 +224,19 @@ class Road(Component):
 
     # ---- evaluation -----------------------------------------------------------------------
     def do_step(self, t, h, u):
-        """No states: nothing to integrate (outputs are a function of time only)."""
+        """No states: nothing to integrate (outputs are a function of time only).
+
+        Parameters and returns as ``Component.do_step``.
+        """
         self._u_prev = list(u)
         self._u_last_rate = [0.0] * len(u)
         self._h_last = h
 
     def step_outputs(self, t, h, u):
-        """No states and no inputs: a step is the outputs at t + h."""
+        """No states and no inputs: a step is the outputs at t + h.
+
+        Parameters and returns as ``Component.step_outputs``.
+        """
         self._h_last = h
         return self.output_map(t + h, self.x, u)
 

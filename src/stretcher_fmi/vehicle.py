@@ -74,6 +74,13 @@ def _unit(name: str) -> str:
 
 
 class Vehicle(LinearSteppingMixin, Component):
+    """7-DOF ride model of a light-van ambulance (module docstring for the equations).
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
     NAME = "Vehicle"
     DESCRIPTION = ("7-DOF ride model (heave, roll, pitch, four unsprung masses) with floor "
                    "motion at the stretcher mounts and two-way mount forces")
@@ -223,13 +230,21 @@ class Vehicle(LinearSteppingMixin, Component):
                 (T[2] - F[2]) * mi[2], (T[3] - F[3]) * mi[3]]
 
     def derivatives(self, t, x, u):
-        """Full nonlinear model (asymmetric dampers, tyre lift-off)."""
+        """Full nonlinear model (asymmetric dampers, tyre lift-off).
+
+        Parameters and returns as ``Component.derivatives``.
+        """
         return self._fw(x, self._reduce(u))
 
     def linear_matrices(self):
         """(A, B, b) of dx/dt = A x + B u + b in the full inputs u (mean damping, no lift-off).
 
         b = −B_F·u_ref carries the static reference forces taken at initialisation.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            (A (14, 14), B (14, n_inputs), b (14,)).
         """
         return probe_affine(lambda x, u: self._fw(x, self._reduce(u), linear=True),
                             len(self.STATES), len(self.INPUTS))
@@ -247,7 +262,13 @@ class Vehicle(LinearSteppingMixin, Component):
         return tuple(float(-self.p["tyre_k"] * q[3 + j]) for j in range(4))
 
     def static_tyre_loads(self):
-        """Static tyre loads (N) fl, fr, rl, rr used for lift-off."""
+        """Static tyre loads used for lift-off.
+
+        Returns
+        -------
+        tuple of float
+            fl, fr, rl, rr (N, compression positive).
+        """
         return list(self._tyre0)
 
     def _set_reference(self, forces):
@@ -259,7 +280,10 @@ class Vehicle(LinearSteppingMixin, Component):
     def input_start_values(self) -> list[float]:
         """Flat road, and the default stretcher's weight on the floor at each mount (the
         isolator's force on the floor, −static_load): a master that sets the mount forces
-        only from the first step then gives no step load with the default stretcher."""
+        only from the first step then gives no step load with the default stretcher.
+
+        Parameters and returns as ``Component.input_start_values``.
+        """
         return [-STATIC_LOAD if name.endswith("_fz") else 0.0 for name in self.input_names()]
 
     def initialize(self, t0, u):
@@ -267,6 +291,8 @@ class Vehicle(LinearSteppingMixin, Component):
 
         If the wheel inputs are not zero at t0 the states start at the static equilibrium on
         that road (or axle) position, so constant inputs give no motion at all.
+
+        Parameters and returns as ``Component.initialize``.
         """
         super().initialize(t0, u)
         self._set_reference(u[8:8 + 3 * N])
@@ -279,13 +305,19 @@ class Vehicle(LinearSteppingMixin, Component):
     # ---- stepping -------------------------------------------------------------------
     def do_step(self, t, h, u):
         """Exact linear step (LinearSteppingMixin) when possible, else RK4 on the nonlinear
-        model (asymmetric dampers, or a tyre leaving the road during the step)."""
+        model (asymmetric dampers, or a tyre leaving the road during the step).
+
+        Parameters and returns as ``Component.do_step``.
+        """
         if self._asym or h <= 0.0 or self._fast_step_outputs(h, u) is None:
             Component.do_step(self, t, h, u)
 
     def step_outputs(self, t, h, u):
         """do_step + outputs at t + h (Component.step_outputs) as one matrix product when
-        the step is linear; otherwise the nonlinear step and the output map."""
+        the step is linear; otherwise the nonlinear step and the output map.
+
+        Parameters and returns as ``Component.step_outputs``.
+        """
         if not (self._asym or h <= 0.0):
             y = self._fast_step_outputs(h, u)
             if y is not None:

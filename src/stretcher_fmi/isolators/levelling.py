@@ -109,7 +109,8 @@ class SelfLevelling(IsolatorBase):
 
     # ---- stepping with stroke bookkeeping ------------------------------------------
     def reset(self):
-        """Base reset and fresh stroke-usage bookkeeping."""
+        """Base reset and fresh stroke-usage bookkeeping.
+        """
         super().reset()
         self._start_usage()
 

@@ -105,7 +105,8 @@ class QuasiZeroStiffness(IsolatorBase):
         return kv - 2.0 * kh * (L0 / a - 1.0)
 
     def equilibrium_stiffness(self) -> list[float]:
-        """Tangent stiffness k_v + 2k_h(1 − L0·a²/(a² + d_s²)^{3/2}) at each mount's static equilibrium d_s.
+        """Tangent stiffness k_v + 2k_h(1 − L0·a²/(a² + d_s²)^{3/2}) at each mount's static
+        equilibrium d_s.
 
         Returns
         -------
@@ -160,7 +161,8 @@ class QuasiZeroStiffness(IsolatorBase):
         return n_mounts * lo / g - deck_mass, n_mounts * hi / g - deck_mass
 
     def check_consistency(self) -> None:
-        """Base checks, then each active mount's equilibrium against the limiter and the working range.
+        """Base checks, then each active mount's equilibrium against the limiter and the
+        working range.
 
         Raises
         ------

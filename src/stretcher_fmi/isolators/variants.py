@@ -99,7 +99,8 @@ class WireRope(_RopeZ):
                    for i in range(1, N + 1) for a in "xyz")
 
     def setup(self):
-        """Base setup plus the Bouc-Wen constants and the fast path's ``_RopeConstants``."""
+        """Base setup plus the Bouc-Wen constants and the fast path's ``_RopeConstants``.
+        """
         super().setup()
         p = self.p
         self._bw = bool(p["bw_enabled"])
