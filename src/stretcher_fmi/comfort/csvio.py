@@ -32,7 +32,21 @@ SAMPLING_TOLERANCE = 0.01  # relative deviation of a time step from the median s
 
 @dataclass
 class SignalTable:
-    """Signals read from one CSV file."""
+    """Signals read from one CSV file.
+
+    Attributes
+    ----------
+    path : str
+        The file read.
+    fs : float
+        Sample rate (Hz).
+    columns : dict
+        Column name -> numpy.ndarray of samples.
+    time : numpy.ndarray or None
+        The time column, if the file had one.
+    time_column : str or None
+        Its name.
+    """
 
     path: str
     fs: float
@@ -42,10 +56,20 @@ class SignalTable:
 
     @property
     def n_samples(self) -> int:
+        """Returns
+        -------
+        int
+            Samples per column (0 without columns).
+        """
         return len(next(iter(self.columns.values()))) if self.columns else 0
 
     @property
     def duration(self) -> float:
+        """Returns
+        -------
+        float
+            n_samples / fs (s).
+        """
         return self.n_samples / self.fs
 
 
@@ -147,6 +171,30 @@ def read_signal_csv(path, columns=None, fs: float | None = None,
     fs: sample rate in Hz, when the file has no usable time column; time_column: its name
     (default: a column called time, t, time_s …). f_low: lowest 1/3-octave band (Hz) that
     the sample rate must reach.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+    columns : list of str, optional
+        Columns to read.
+    fs : float, optional
+        Sample rate (Hz) when the file has no usable time column.
+    time_column : str, optional
+        Name of the time column.
+    f_low : float, optional
+        Lowest 1/3-octave band (Hz, default 0.5).
+    select : callable, optional
+        select(names) -> the names to read, when `columns` is not given.
+
+    Returns
+    -------
+    SignalTable
+
+    Raises
+    ------
+    InputError
+        Naming the file (and column or line) for an unreadable or malformed file.
     """
     path = Path(path)
     if fs is not None and time_column is not None:

@@ -26,7 +26,22 @@ _BILINEAR = np.array([[1.0, -2.0, 1.0], [1.0, 0.0, -1.0], [1.0, 2.0, 1.0]])
 
 
 def bilinear_section(b, a, fs: float, f_warp: float) -> np.ndarray:
-    """Bilinear transform of b(s)/a(s) (degree ≤ 2), prewarped to be exact at f_warp (Hz)."""
+    """Bilinear transform of b(s)/a(s) (degree ≤ 2), prewarped to be exact at f_warp (Hz).
+
+    Parameters
+    ----------
+    b, a : array_like
+        Numerator and denominator s-polynomials (rad/s), highest power first, degree ≤ 2.
+    fs : float
+        Sample rate (Hz).
+    f_warp : float
+        Frequency of exact match (Hz).
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        One second-order section [b0, b1, b2, 1, a1, a2].
+    """
     w = 2.0 * math.pi * f_warp
     half = w / (2.0 * fs)
     c = w / math.tan(half) if 0.0 < half < 0.49 * math.pi else 2.0 * fs
@@ -41,7 +56,22 @@ def _analog_mag2(b, a, w) -> np.ndarray:
 
 
 def matched_section(b, a, fs: float, grid: np.ndarray) -> np.ndarray:
-    """Matched poles and a least-squares magnitude-fitted numerator for one analog biquad."""
+    """Matched poles and a least-squares magnitude-fitted numerator for one analog biquad.
+
+    Parameters
+    ----------
+    b, a : array_like
+        Analog numerator and denominator (as ``bilinear_section``).
+    fs : float
+        Sample rate (Hz).
+    grid : numpy.ndarray
+        Frequencies of the magnitude fit (Hz).
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        One second-order section.
+    """
     poles = np.exp(np.roots(a) / fs)
     den = np.real(np.poly(poles))
     if den.size < 3:
@@ -138,7 +168,24 @@ def _refine(sos: np.ndarray, zpow: np.ndarray, target: np.ndarray) -> np.ndarray
 
 
 def max_error_db(sos: np.ndarray, fs: float, grid: np.ndarray, target: np.ndarray) -> float:
-    """Largest |20·lg(|H_digital| / |H_analog|)| on the grid; target = ln|H_analog(grid)|."""
+    """Largest |20·lg(|H_digital| / |H_analog|)| on the grid; target = ln|H_analog(grid)|.
+
+    Parameters
+    ----------
+    sos : numpy.ndarray, shape (n, 6)
+        Second-order sections.
+    fs : float
+        Sample rate (Hz).
+    grid : numpy.ndarray
+        Frequencies (Hz).
+    target : numpy.ndarray
+        ln|H_analog| on the grid.
+
+    Returns
+    -------
+    float
+        Error (dB).
+    """
     zpow = _zpowers(grid, fs)
     return float(np.max(np.abs(_log_mag(sos, zpow) - target)) * 20.0 / math.log(10.0))
 
@@ -153,6 +200,23 @@ def design(sections, gain: float, fs: float, grid: np.ndarray, target: np.ndarra
     """SOS (n × 6) for an analog cascade K·Π b_i(s)/a_i(s) whose first factor is the high-pass.
 
     grid: frequencies (Hz, below fs/2) of the fit; target: ln|H_analog| there.
+
+    Parameters
+    ----------
+    sections : list of tuple
+        (kind, b, a) analog factors, as ``Weighting.sections``.
+    gain : float
+        K.
+    fs : float
+        Sample rate (Hz).
+    grid, target : numpy.ndarray
+        Fit frequencies and ln|H_analog| there.
+    refine_above_db : float, optional
+        Sections are refined while the error exceeds this (dB, default 0.002).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 6)
     """
     hp = bilinear_section(sections[0][1], sections[0][2], fs, math.sqrt(sections[0][2][2]) /
                           (2.0 * math.pi))

@@ -65,7 +65,17 @@ _NOT_ACCELERATION = re.compile(
 
 def channel_base(name: str) -> str:
     """A column name without the FMU instance ('Occupant.deck_az' → 'deck_az') and without a
-    ':label' suffix (shock.csv's 'deck_az:Damped'), in lower case."""
+    ':label' suffix (shock.csv's 'deck_az:Damped'), in lower case.
+
+    Parameters
+    ----------
+    name : str
+        Column name.
+
+    Returns
+    -------
+    str
+    """
     base = name.strip().split(":", 1)[0]
     return base.rsplit(".", 1)[-1].strip().lower()
 
@@ -73,7 +83,18 @@ def channel_base(name: str) -> str:
 def parse_channel(name: str) -> tuple[str, str] | None:
     """(location, axis) of an acceleration from names like pelvis_az, seat_z, back_x, headaz,
     Occupant.deck_az, deck_az:Damped, deck_az_WireRope; None if the name has no axis or
-    names another quantity (defl1_z, force1_z)."""
+    names another quantity (defl1_z, force1_z).
+
+    Parameters
+    ----------
+    name : str
+        Column name.
+
+    Returns
+    -------
+    tuple of str or None
+        (location, axis), axis one of "x", "y", "z".
+    """
     base = channel_base(name)
     mt = _NAME.match(base) or _LABELLED.match(base)
     if not mt or _NOT_ACCELERATION.match(mt.group("loc")):
@@ -82,7 +103,20 @@ def parse_channel(name: str) -> tuple[str, str] | None:
 
 
 def default_weighting(name: str, posture: str = "recumbent") -> str:
-    """Weighting for a channel name: the posture's table, else head* → Wj, *z → Wk, *x/*y → Wd."""
+    """Weighting for a channel name: the posture's table, else head* → Wj, *z → Wk, *x/*y → Wd.
+
+    Parameters
+    ----------
+    name : str
+        Channel name.
+    posture : str, optional
+        "recumbent" (default) or another posture of ``POSTURES``.
+
+    Returns
+    -------
+    str
+        Weighting name.
+    """
     key = canonical_key(name)
     table = POSTURES[_posture(posture)]
     if key in table:
@@ -97,6 +131,18 @@ def default_weighting(name: str, posture: str = "recumbent") -> str:
 
 
 def canonical_key(name: str) -> str | None:
+    """The channel's "location_axis" key (e.g. 'Occupant.pelvis_az' → 'pelvis_z').
+
+    Parameters
+    ----------
+    name : str
+        Column name.
+
+    Returns
+    -------
+    str or None
+        None when ``parse_channel`` finds no acceleration.
+    """
     parsed = parse_channel(name)
     return f"{parsed[0]}_{parsed[1]}" if parsed else None
 
@@ -112,7 +158,24 @@ def _finite(v):
 
 
 def weighted_rms(signal, fs: float, weighting, method: str = "fft") -> float:
-    """Frequency-weighted r.m.s. a_w (m/s²) of an acceleration signal (ISO 2631-1 6.1)."""
+    """Frequency-weighted r.m.s. a_w (m/s²) of an acceleration signal (ISO 2631-1 6.1).
+
+    Parameters
+    ----------
+    signal : array_like
+        Acceleration (m/s²).
+    fs : float
+        Sample rate (Hz).
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    method : {"fft", "sos"}, optional
+        As in ``weighting.apply_weighting`` (default "fft").
+
+    Returns
+    -------
+    float
+        a_w (m/s²).
+    """
     return m.rms(apply_weighting(signal, fs, weighting, method))
 
 
@@ -127,6 +190,26 @@ def summarize_channel(signal, fs: float, weighting, method: str = "fft", tau: fl
     duration_s, adequacy {…}, aw_third_octave, third_octave {centre_hz, rms, weighted_rms,
     resolved}. `third_octave.rms` is the unweighted band r.m.s.; aw_third_octave the
     band-method a_w; `resolved` False for a band narrower than the record's 1/T.
+
+    Parameters
+    ----------
+    signal : array_like
+        Acceleration (m/s²).
+    fs : float
+        Sample rate (Hz).
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    method : {"fft", "sos"}, optional
+        Weighting method (default "fft").
+    tau : float, optional
+        Integration time τ of the running r.m.s. (s, default 1).
+    f_low, f_high : float, optional
+        1/3-octave range (Hz, default 0.5 to 80).
+
+    Returns
+    -------
+    dict
+        The keys above.
     """
     w = get_weighting(weighting)
     x = np.asarray(signal, dtype=float)
@@ -158,6 +241,27 @@ def evaluate_posture(signals: Mapping[str, np.ndarray], fs: float, posture: str 
 
     Returns {"posture", "channels": {name: summary + "k"}, "point_values": {location: a_v},
     "total_value", "total_comfort"}; names the posture does not know raise InputError.
+
+    Parameters
+    ----------
+    signals : mapping
+        Channel name -> acceleration samples (m/s²).
+    fs : float
+        Sample rate (Hz).
+    posture : str, optional
+        Posture (default "recumbent").
+    method : {"fft", "sos"}, optional
+        Weighting method (default "fft").
+
+    Returns
+    -------
+    dict
+        As above.
+
+    Raises
+    ------
+    InputError
+        For an unknown posture or a channel it does not know.
     """
     table = POSTURES[_posture(posture)]
     channels, by_location = {}, {}
@@ -183,13 +287,44 @@ def evaluate_posture(signals: Mapping[str, np.ndarray], fs: float, posture: str 
 
 def isolation_efficiency(aw_deck: float, aw_floor: float) -> float | None:
     """η = (1 − a_w,deck / a_w,floor) × 100 %; None when the floor a_w is below the
-    excitation floor (`ratios.EXCITATION_FLOOR`, 1e-6 m/s²): no vibration to isolate."""
+    excitation floor (`ratios.EXCITATION_FLOOR`, 1e-6 m/s²): no vibration to isolate.
+
+    Parameters
+    ----------
+    aw_deck, aw_floor : float
+        Weighted r.m.s. of deck and floor (m/s²).
+
+    Returns
+    -------
+    float or None
+        η (%).
+    """
     return efficiency_pct(aw_deck, aw_floor)
 
 
 def isolation_report(deck, floor, fs: float, weighting="Wk", target: float = ISOLATION_TARGET,
                      method: str = "fft") -> dict:
-    """Weighted r.m.s. of deck and floor accelerations, η and whether it meets the target."""
+    """Weighted r.m.s. of deck and floor accelerations, η and whether it meets the target.
+
+    Parameters
+    ----------
+    deck, floor : array_like
+        Accelerations (m/s²).
+    fs : float
+        Sample rate (Hz).
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object. (default "Wk").
+    target : float, optional
+        Required η (%, default ISOLATION_TARGET).
+    method : {"fft", "sos"}, optional
+        Weighting method (default "fft").
+
+    Returns
+    -------
+    dict
+        ``weighting``, ``aw_deck``, ``aw_floor`` (m/s²), ``efficiency_percent``,
+        ``target_percent``, ``meets_target`` (None when η is undefined).
+    """
     aw_deck = weighted_rms(deck, fs, weighting, method)
     aw_floor = weighted_rms(floor, fs, weighting, method)
     eta = isolation_efficiency(aw_deck, aw_floor)
@@ -203,6 +338,22 @@ def settling_time(signal, fs: float, fraction: float = 0.05, min_quiet: float = 
 
     inf when it has not settled: the quiet tail after the last excursion must last at least
     `min_quiet` × the record length (so a record cut off mid-ringing is not called settled).
+
+    Parameters
+    ----------
+    signal : array_like
+        The response.
+    fs : float
+        Sample rate (Hz).
+    fraction : float, optional
+        Band, as a fraction of the peak (default 0.05).
+    min_quiet : float, optional
+        Shortest quiet tail, as a fraction of the record (default 0.1).
+
+    Returns
+    -------
+    float
+        Settling time (s), or inf.
     """
     x = np.abs(np.asarray(signal, dtype=float))
     if x.size == 0:
@@ -219,7 +370,25 @@ def settling_time(signal, fs: float, fraction: float = 0.05, min_quiet: float = 
 def shock_metrics(floor_acc, deck_acc, fs: float, relative_displacement=None,
                   fraction: float = 0.05) -> dict:
     """Peak accelerations, shock efficiency (None when the floor's peak is below the
-    excitation floor), peak relative displacement, settling time."""
+    excitation floor), peak relative displacement, settling time.
+
+    Parameters
+    ----------
+    floor_acc, deck_acc : array_like
+        Accelerations (m/s²).
+    fs : float
+        Sample rate (Hz).
+    relative_displacement : array_like, optional
+        Deck minus floor displacement (m).
+    fraction : float, optional
+        Settling band (default 0.05).
+
+    Returns
+    -------
+    dict
+        ``peak_floor``, ``peak_deck`` (m/s²), ``shock_efficiency_percent``,
+        ``settling_time_s`` (None if not settled), ``peak_relative_displacement`` (m or None).
+    """
     floor_acc = np.asarray(floor_acc, dtype=float)
     deck_acc = np.asarray(deck_acc, dtype=float)
     peak_floor = float(np.max(np.abs(floor_acc)))

@@ -54,20 +54,60 @@ def _signal(aw) -> np.ndarray:
 
 
 def rms(aw) -> float:
-    """r.m.s. value [1/T ∫ a² dt]^½ (ISO 2631-1 6.1, eq. for a_w)."""
+    """r.m.s. value [1/T ∫ a² dt]^½ (ISO 2631-1 6.1, eq. for a_w).
+
+    Parameters
+    ----------
+    aw : array_like
+        Weighted acceleration samples (m/s²).
+
+    Returns
+    -------
+    float
+        (m/s²).
+    """
     a = _signal(aw)
     return float(math.sqrt(np.mean(a * a)))
 
 
 def crest_factor(aw) -> float:
-    """Peak / r.m.s. (6.2.1); 0 for an all-zero signal."""
+    """Peak / r.m.s. (6.2.1); 0 for an all-zero signal.
+
+    Parameters
+    ----------
+    aw : array_like
+        Weighted acceleration samples (m/s²).
+
+    Returns
+    -------
+    float
+        Dimensionless.
+    """
     a = _signal(aw)
     r = rms(a)
     return float(np.max(np.abs(a)) / r) if r > 0.0 else 0.0
 
 
 def running_rms(aw, fs: float, tau: float = 1.0, method: str = "linear") -> np.ndarray:
-    """Running r.m.s. a_w(t0) at every sample (6.3.1), zero signal before t = 0."""
+    """Running r.m.s. a_w(t0) at every sample (6.3.1), zero signal before t = 0.
+
+    Parameters
+    ----------
+    aw : array_like
+        Weighted acceleration samples (m/s²).
+    fs : float
+        Sample rate (Hz).
+    tau : float, optional
+        Integration time τ of the running r.m.s. (s, default 1).
+    method : str, optional
+        "linear" (default: rectangular window of length τ) or "exponential" (exponential
+        running average, 6.3.1).
+
+    Returns
+    -------
+    numpy.ndarray
+        a_w(t0) per sample (m/s²).
+    """
     a = _signal(aw)
     fs, tau = float(fs), float(tau)
     if not (fs > 0 and tau > 0):
@@ -88,24 +128,84 @@ def running_rms(aw, fs: float, tau: float = 1.0, method: str = "linear") -> np.n
 
 
 def mtvv(aw, fs: float, tau: float = 1.0, method: str = "linear") -> float:
-    """Maximum transient vibration value: max of the running r.m.s. (6.3.1)."""
+    """Maximum transient vibration value: max of the running r.m.s. (6.3.1).
+
+    Parameters
+    ----------
+    aw : array_like
+        Weighted acceleration samples (m/s²).
+    fs : float
+        Sample rate (Hz).
+    tau : float, optional
+        Integration time τ of the running r.m.s. (s, default 1).
+    method : str, optional
+        As in ``running_rms``.
+
+    Returns
+    -------
+    float
+        MTVV (m/s²).
+    """
     return float(np.max(running_rms(aw, fs, tau, method)))
 
 
 def vdv(aw, fs: float) -> float:
-    """Vibration dose value [∫ a⁴ dt]^¼, m/s^1.75 (6.3.2)."""
+    """Vibration dose value [∫ a⁴ dt]^¼, m/s^1.75 (6.3.2).
+
+    Parameters
+    ----------
+    aw : array_like
+        Weighted acceleration samples (m/s²).
+    fs : float
+        Sample rate (Hz).
+
+    Returns
+    -------
+    float
+        VDV (m/s^1.75).
+    """
     a = _signal(aw)
     return float((np.sum(a ** 4) / float(fs)) ** 0.25)
 
 
 def msdv(aw, fs: float) -> float:
-    """Motion sickness dose value [∫ a² dt]^½, m/s^1.5 (clause 9; use with Wf)."""
+    """Motion sickness dose value [∫ a² dt]^½, m/s^1.5 (clause 9; use with Wf).
+
+    Parameters
+    ----------
+    aw : array_like
+        Weighted acceleration samples (m/s²).
+    fs : float
+        Sample rate (Hz).
+
+    Returns
+    -------
+    float
+        MSDV (m/s^1.5).
+    """
     a = _signal(aw)
     return float(math.sqrt(np.sum(a * a) / float(fs)))
 
 
 def adequacy(aw, fs: float, tau: float = 1.0) -> dict:
-    """Whether the basic r.m.s. method suffices (6.2.1, 6.3.3): ratios and flags."""
+    """Whether the basic r.m.s. method suffices (6.2.1, 6.3.3): ratios and flags.
+
+    Parameters
+    ----------
+    aw : array_like
+        Weighted acceleration samples (m/s²).
+    fs : float
+        Sample rate (Hz).
+    tau : float, optional
+        Integration time τ of the running r.m.s. (s, default 1).
+
+    Returns
+    -------
+    dict
+        ``crest_factor``, ``mtvv_ratio`` (MTVV/a_w), ``vdv_ratio`` (VDV/(a_w·T^¼)), the flags
+        ``crest_factor_above_9``, ``mtvv_ratio_above_1_5``, ``vdv_ratio_above_1_75`` and
+        ``basic_method_adequate`` (none of them set).
+    """
     a = _signal(aw)
     duration = a.size / float(fs)
     a_w = rms(a)
@@ -125,7 +225,25 @@ def adequacy(aw, fs: float, tau: float = 1.0) -> dict:
 
 
 def total_value(values: Mapping[str, float], factors: Mapping[str, float]) -> float:
-    """a_v = [Σ (k_j a_wj)²]^½ over the keys of `values` (6.5); missing k → InputError."""
+    """a_v = [Σ (k_j a_wj)²]^½ over the keys of `values` (6.5); missing k → InputError.
+
+    Parameters
+    ----------
+    values : mapping
+        Key -> a_wj (m/s²).
+    factors : mapping
+        Key -> multiplying factor k_j.
+
+    Returns
+    -------
+    float
+        a_v (m/s²).
+
+    Raises
+    ------
+    InputError
+        For a key without a factor.
+    """
     total = 0.0
     for key, a in values.items():
         if key not in factors:
@@ -135,7 +253,17 @@ def total_value(values: Mapping[str, float], factors: Mapping[str, float]) -> fl
 
 
 def comfort_reactions(a: float) -> tuple[str, ...]:
-    """Annex C reaction(s) for a weighted r.m.s. or total value a (m/s²); may be two."""
+    """Annex C reaction(s) for a weighted r.m.s. or total value a (m/s²); may be two.
+
+    Parameters
+    ----------
+    a : float
+        Weighted r.m.s. or total value (m/s²).
+
+    Returns
+    -------
+    tuple of str
+    """
     a = float(a)
     if not math.isfinite(a) or a < 0.0:
         raise InputError(f"comfort reaction needs a finite value ≥ 0, got {a!r}")
@@ -143,12 +271,35 @@ def comfort_reactions(a: float) -> tuple[str, ...]:
 
 
 def comfort_label(a: float) -> str:
-    """The Annex C reaction(s) joined by " / " (e.g. "a little uncomfortable / fairly …")."""
+    """The Annex C reaction(s) joined by " / " (e.g. "a little uncomfortable / fairly …").
+
+    Parameters
+    ----------
+    a : float
+        Weighted r.m.s. or total value (m/s²).
+
+    Returns
+    -------
+    str
+    """
     return " / ".join(comfort_reactions(a))
 
 
 def level_db(a: float, reference: float = LEVEL_REFERENCE) -> float:
-    """Level 20·lg(a / 10⁻⁶ m/s²) in dB; −inf for a = 0."""
+    """Level 20·lg(a / 10⁻⁶ m/s²) in dB; −inf for a = 0.
+
+    Parameters
+    ----------
+    a : float
+        Acceleration (m/s²).
+    reference : float, optional
+        Reference (default 10⁻⁶ m/s²).
+
+    Returns
+    -------
+    float
+        Level (dB).
+    """
     a = float(a)
     if a < 0.0 or not math.isfinite(a):
         raise InputError(f"level needs a finite value ≥ 0, got {a!r}")

@@ -42,7 +42,17 @@ HALF_BAND = 10.0 ** (1.0 / 20.0)
 
 
 def band_numbers(f_low: float = 0.5, f_high: float = 80.0) -> np.ndarray:
-    """Band numbers x (f_c = 10^(x/10) Hz) whose nominal centres lie in [f_low, f_high]."""
+    """Band numbers x (f_c = 10^(x/10) Hz) whose nominal centres lie in [f_low, f_high].
+
+    Parameters
+    ----------
+    f_low, f_high : float, optional
+        Range (Hz, default 0.5 to 80).
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     lo = int(round(10.0 * math.log10(f_low)))
     hi = int(round(10.0 * math.log10(f_high)))
     if hi < lo:
@@ -51,39 +61,105 @@ def band_numbers(f_low: float = 0.5, f_high: float = 80.0) -> np.ndarray:
 
 
 def exact_centres(x) -> np.ndarray:
-    """Exact base-10 centre frequencies 10^(x/10) Hz."""
+    """Exact base-10 centre frequencies 10^(x/10) Hz.
+
+    Parameters
+    ----------
+    x : array_like
+        Band numbers (f_c = 10^(x/10) Hz).
+
+    Returns
+    -------
+    numpy.ndarray
+        (Hz).
+    """
     return 10.0 ** (np.asarray(x, dtype=float) / 10.0)
 
 
 def nominal_centres(x) -> np.ndarray:
-    """Nominal (preferred-number) centre frequencies for band numbers x."""
+    """Nominal (preferred-number) centre frequencies for band numbers x.
+
+    Parameters
+    ----------
+    x : array_like
+        Band numbers (f_c = 10^(x/10) Hz).
+
+    Returns
+    -------
+    numpy.ndarray
+        (Hz).
+    """
     x = np.asarray(x, dtype=int)
     decade, idx = np.divmod(x, 10)
     return np.array([round(_MANTISSAS[i] * 10.0 ** d, 10) for d, i in zip(decade, idx)])
 
 
 def band_edges(x) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper band edges f_c·10^(∓1/20)."""
+    """Lower and upper band edges f_c·10^(∓1/20).
+
+    Parameters
+    ----------
+    x : array_like
+        Band numbers (f_c = 10^(x/10) Hz).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (lower, upper) (Hz).
+    """
     fc = exact_centres(x)
     return fc / HALF_BAND, fc * HALF_BAND
 
 
 def min_duration(f_low: float = 0.5) -> float:
-    """Shortest record (s) whose FFT resolution 1/T still fits inside the band at f_low."""
+    """Shortest record (s) whose FFT resolution 1/T still fits inside the band at f_low.
+
+    Parameters
+    ----------
+    f_low : float, optional
+        Lowest band centre (Hz, default 0.5).
+
+    Returns
+    -------
+    float
+        (s).
+    """
     lo, hi = band_edges(band_numbers(f_low, f_low))
     return float(1.0 / (hi[0] - lo[0]))
 
 
 def resolved(x, duration: float) -> np.ndarray:
     """Bands x that a record of `duration` s resolves: their width holds one FFT bin 1/T
-    (a narrower band gets a share of one bin's power, not its own content)."""
+    (a narrower band gets a share of one bin's power, not its own content).
+
+    Parameters
+    ----------
+    x : array_like
+        Band numbers (f_c = 10^(x/10) Hz).
+    duration : float
+        Record length (s).
+
+    Returns
+    -------
+    numpy.ndarray of bool
+    """
     lo, hi = band_edges(x)
     return (hi - lo) * duration >= 1.0 - 1e-9
 
 
 @dataclass(frozen=True)
 class ThirdOctave:
-    """1/3-octave band r.m.s. values (m/s²) of one signal."""
+    """1/3-octave band r.m.s. values (m/s²) of one signal.
+
+    Attributes
+    ----------
+    band : numpy.ndarray
+        Band numbers x.
+    centre_hz, exact_hz : numpy.ndarray
+        Nominal and exact centres (Hz).
+    rms : numpy.ndarray
+        Band r.m.s. (m/s²).
+    """
 
     band: np.ndarray      # band numbers x
     centre_hz: np.ndarray  # nominal centres
@@ -91,16 +167,56 @@ class ThirdOctave:
     rms: np.ndarray        # band r.m.s.
 
     def weighted(self, weighting, nominal: bool = False) -> np.ndarray:
-        """W_i·a_i for a weighting name."""
+        """W_i·a_i for a weighting name.
+
+        Parameters
+        ----------
+        weighting : str or Weighting
+            Weighting name ("Wk", "wk", "k", ...) or object.
+        nominal : bool, optional
+            Factors at the nominal instead of the exact centres (default False).
+
+        Returns
+        -------
+        numpy.ndarray
+            (m/s²) per band.
+        """
         return band_factors(weighting, self.band, nominal) * self.rms
 
     def aw(self, weighting, nominal: bool = False) -> float:
-        """a_w = [Σ (W_i a_i)²]^½ (ISO 2631-1 6.4, band method)."""
+        """a_w = [Σ (W_i a_i)²]^½ (ISO 2631-1 6.4, band method).
+
+        Parameters
+        ----------
+        weighting : str or Weighting
+            Weighting name ("Wk", "wk", "k", ...) or object.
+        nominal : bool, optional
+            As in ``weighted``.
+
+        Returns
+        -------
+        float
+            a_w (m/s²).
+        """
         return float(math.sqrt(np.sum(self.weighted(weighting, nominal) ** 2)))
 
 
 def band_factors(weighting, x, nominal: bool = False) -> np.ndarray:
-    """W_i = |W(f_c)| of the analog weighting at the exact (or nominal) centres of bands x."""
+    """W_i = |W(f_c)| of the analog weighting at the exact (or nominal) centres of bands x.
+
+    Parameters
+    ----------
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    x : array_like
+        Band numbers (f_c = 10^(x/10) Hz).
+    nominal : bool, optional
+        At the nominal centres (default False: exact).
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     f = nominal_centres(x) if nominal else exact_centres(x)
     return magnitude(weighting, f)
 
@@ -111,6 +227,25 @@ def third_octave(signal, fs: float, f_low: float = 0.5, f_high: float = 80.0,
     """Band r.m.s. of `signal` (sampled at fs Hz) in the 1/3-octave bands f_low…f_high.
 
     method "fft" (window None or "hann") or "filter"; detrend removes the linear trend first.
+
+    Parameters
+    ----------
+    signal : array_like
+        Acceleration (m/s²).
+    fs : float
+        Sample rate (Hz).
+    f_low, f_high : float, optional
+        Range (Hz, default 0.5 to 80).
+    method : {"fft", "filter"}, optional
+        Default "fft".
+    detrend : bool, optional
+        Default True.
+    window : {None, "hann"}, optional
+        Of the FFT method (default None).
+
+    Returns
+    -------
+    ThirdOctave
     """
     x = np.asarray(signal, dtype=float)
     fs = float(fs)
@@ -168,5 +303,24 @@ def _filter_band_power(x: np.ndarray, fs: float, lo: np.ndarray, hi: np.ndarray)
 
 def weighted_rms_bands(signal, fs: float, weighting, f_low: float = 0.5,
                        f_high: float = 80.0, method: str = "fft") -> float:
-    """a_w by the 1/3-octave band method for one signal."""
+    """a_w by the 1/3-octave band method for one signal.
+
+    Parameters
+    ----------
+    signal : array_like
+        Acceleration (m/s²).
+    fs : float
+        Sample rate (Hz).
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    f_low, f_high : float, optional
+        Range (Hz, default 0.5 to 80).
+    method : {"fft", "filter"}, optional
+        As in ``third_octave``.
+
+    Returns
+    -------
+    float
+        a_w (m/s²).
+    """
     return third_octave(signal, fs, f_low, f_high, method).aw(weighting)

@@ -25,7 +25,19 @@ EXCITATION_FLOOR = LEVEL_REFERENCE  # 1e-6 m/s², ISO 1683 (module docstring)
 
 def has_excitation(excitation, floor: float = EXCITATION_FLOOR) -> bool:
     """Whether an excitation magnitude (a_w, peak or amplitude, m/s²; complex: its modulus)
-    is a vibration a ratio can be taken against: finite and at least `floor`."""
+    is a vibration a ratio can be taken against: finite and at least `floor`.
+
+    Parameters
+    ----------
+    excitation : float or complex
+        The magnitude.
+    floor : float, optional
+        Smallest excitation (m/s², default EXCITATION_FLOOR = 1e-6).
+
+    Returns
+    -------
+    bool
+    """
     x = abs(excitation)
     return bool(math.isfinite(x) and x >= floor)
 
@@ -33,7 +45,19 @@ def has_excitation(excitation, floor: float = EXCITATION_FLOOR) -> bool:
 def response_ratio(response: float, excitation: float,
                    floor: float = EXCITATION_FLOOR) -> float | None:
     """|response| / |excitation|, or None when the excitation is below `floor` (or not a
-    finite number): then the ratio carries no information."""
+    finite number): then the ratio carries no information.
+
+    Parameters
+    ----------
+    response, excitation : float
+        Magnitudes (m/s²).
+    floor : float, optional
+        Smallest excitation (m/s², default EXCITATION_FLOOR = 1e-6).
+
+    Returns
+    -------
+    float or None
+    """
     if not has_excitation(excitation, floor) or not math.isfinite(abs(response)):
         return None
     return abs(response) / abs(excitation)
@@ -41,13 +65,40 @@ def response_ratio(response: float, excitation: float,
 
 def efficiency_pct(response: float, excitation: float,
                    floor: float = EXCITATION_FLOOR) -> float | None:
-    """(1 − response / excitation) × 100 %, or None below the excitation floor."""
+    """(1 − response / excitation) × 100 %, or None below the excitation floor.
+
+    Parameters
+    ----------
+    response, excitation : float
+        Magnitudes (m/s²).
+    floor : float, optional
+        Smallest excitation (m/s², default EXCITATION_FLOOR = 1e-6).
+
+    Returns
+    -------
+    float or None
+        (%).
+    """
     r = response_ratio(response, excitation, floor)
     return None if r is None else (1.0 - r) * 100.0
 
 
 def no_excitation_note(what: str, excitation: float, floor: float = EXCITATION_FLOOR) -> str:
-    """The one-line reason an undefined ratio is shown as n/a."""
+    """The one-line reason an undefined ratio is shown as n/a.
+
+    Parameters
+    ----------
+    what : str
+        The ratio's name.
+    excitation : float
+        Its excitation (m/s²).
+    floor : float, optional
+        Smallest excitation (m/s², default EXCITATION_FLOOR = 1e-6).
+
+    Returns
+    -------
+    str
+    """
     x = abs(float(excitation))
     if not math.isfinite(x):
         return f"n/a (no {what} recorded)"

@@ -66,7 +66,26 @@ _Q_BUTTER = 1.0 / math.sqrt(2.0)
 
 @dataclass(frozen=True)
 class Weighting:
-    """Parameters of one ISO 2631-1 / ISO 8041 frequency weighting (frequencies in Hz)."""
+    """Parameters of one ISO 2631-1 / ISO 8041 frequency weighting (frequencies in Hz).
+
+    Parameters
+    ----------
+    name : str
+        "Wk", "Wd", ...
+    f1, f2 : float
+        High- and low-pass band limits (Hz).
+    f3, f4, q4 : float
+        Acceleration-velocity transition Ht: zero f3 (Hz), pole f4 (Hz) and its Q; ∞ drops
+        the factor (module docstring).
+    f5, q5, f6, q6 : float
+        Upward step Hs (Hz, Q); f5 = ∞ drops it.
+    k : float, optional
+        Gain (default 1).
+    q1, q2 : float, optional
+        Q of the band limits (default Butterworth 1/√2).
+    use : str, optional
+        What the weighting is for.
+    """
 
     name: str
     f1: float
@@ -84,7 +103,13 @@ class Weighting:
     use: str = ""
 
     def sections(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        """Analog factors as (kind, b, a): s-polynomials (rad/s), highest power first."""
+        """Analog factors as (kind, b, a): s-polynomials (rad/s), highest power first.
+
+        Returns
+        -------
+        list of tuple
+            (kind, b, a) per factor.
+        """
         w = 2.0 * math.pi
         w1, w2 = w * self.f1, w * self.f2
         out = [("hh", np.array([1.0, 0.0, 0.0]), np.array([1.0, w1 / self.q1, w1 * w1])),
@@ -120,7 +145,22 @@ WEIGHTINGS: dict[str, Weighting] = {
 
 
 def get_weighting(weighting: str | Weighting) -> Weighting:
-    """The `Weighting` for a name such as "Wk", "wk" or "k" (InputError if unknown)."""
+    """The `Weighting` for a name such as "Wk", "wk" or "k" (InputError if unknown).
+
+    Parameters
+    ----------
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+
+    Returns
+    -------
+    Weighting
+
+    Raises
+    ------
+    InputError
+        For an unknown name.
+    """
     if isinstance(weighting, Weighting):
         return weighting
     key = str(weighting).strip()
@@ -134,7 +174,19 @@ def get_weighting(weighting: str | Weighting) -> Weighting:
 
 
 def analog_response(weighting: str | Weighting, f) -> np.ndarray:
-    """Complex H(j2πf) of the analog weighting at frequencies f (Hz); exact, H(0) = 0."""
+    """Complex H(j2πf) of the analog weighting at frequencies f (Hz); exact, H(0) = 0.
+
+    Parameters
+    ----------
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    f : array_like
+        Frequencies (Hz).
+
+    Returns
+    -------
+    numpy.ndarray of complex
+    """
     w = get_weighting(weighting)
     s = 2j * math.pi * np.asarray(f, dtype=float)
     h = np.full(s.shape, w.k, dtype=complex)
@@ -144,12 +196,37 @@ def analog_response(weighting: str | Weighting, f) -> np.ndarray:
 
 
 def magnitude(weighting: str | Weighting, f) -> np.ndarray:
-    """|H(j2πf)| of the analog weighting (the factor tabulated in ISO 2631-1 Tables 3, 4)."""
+    """|H(j2πf)| of the analog weighting (the factor tabulated in ISO 2631-1 Tables 3, 4).
+
+    Parameters
+    ----------
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    f : array_like
+        Frequencies (Hz).
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     return np.abs(analog_response(weighting, f))
 
 
 def fit_band(weighting: str | Weighting, fs: float) -> tuple[float, float]:
-    """Frequency range (Hz) over which `digital_sos` is fitted and its error is stated."""
+    """Frequency range (Hz) over which `digital_sos` is fitted and its error is stated.
+
+    Parameters
+    ----------
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    fs : float
+        Sample rate (Hz).
+
+    Returns
+    -------
+    tuple of float
+        (f_lo, f_hi) (Hz).
+    """
     w = get_weighting(weighting)
     return w.f1 / 4.0, min(0.9 * fs / 2.0, 4.0 * w.f2)
 
@@ -165,12 +242,38 @@ def _sos_cached(w: Weighting, fs: float) -> np.ndarray:
 
 
 def digital_sos(weighting: str | Weighting, fs: float) -> np.ndarray:
-    """Second-order sections (n × 6, scipy layout) of the weighting at sample rate fs (Hz)."""
+    """Second-order sections (n × 6, scipy layout) of the weighting at sample rate fs (Hz).
+
+    Parameters
+    ----------
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    fs : float
+        Sample rate (Hz).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 6)
+    """
     return np.array(_sos_cached(get_weighting(weighting), _check_fs(fs)))
 
 
 def digital_response(weighting: str | Weighting, fs: float, f) -> np.ndarray:
-    """Complex response of `digital_sos` at frequencies f (Hz)."""
+    """Complex response of `digital_sos` at frequencies f (Hz).
+
+    Parameters
+    ----------
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    fs : float
+        Sample rate (Hz).
+    f : array_like
+        Frequencies (Hz).
+
+    Returns
+    -------
+    numpy.ndarray of complex
+    """
     sos = digital_sos(weighting, fs)
     z = np.exp(-2j * math.pi * np.asarray(f, dtype=float) / fs)
     h = np.ones(z.shape, dtype=complex)
@@ -190,6 +293,24 @@ def apply_weighting(x, fs: float, weighting: str | Weighting, method: str = "fft
     steady state of a constant input equal to x[0] so that a sensor offset does not ring the
     0.4 Hz high-pass, but a signal that starts abruptly still rings it for a few seconds
     (a sine switched on at t = 0 shows a crest factor near 1.5 instead of √2).
+
+    Parameters
+    ----------
+    x : array_like
+        Signal.
+    fs : float
+        Sample rate (Hz).
+    weighting : str or Weighting
+        Weighting name ("Wk", "wk", "k", ...) or object.
+    method : {"fft", "sos"}, optional
+        As above (default "fft").
+    detrend : bool, optional
+        Remove the linear trend first (method "fft"; default False).
+
+    Returns
+    -------
+    numpy.ndarray
+        The weighted signal, same length.
     """
     x = np.asarray(x, dtype=float)
     fs = _check_fs(fs)
