@@ -82,19 +82,7 @@ class SelfLevelling(IsolatorBase):
     def derivatives(self, t, x, u):
         """ṡ per mount (``_rate``: levelling_rate of the local z height error; 0 when frozen).
 
-        Parameters
-        ----------
-        t : float
-            Time (s).
-        x : list of float
-            States, in STATES order.
-        u : list of float
-            Inputs, in INPUTS order.
-
-        Returns
-        -------
-        list of float
-            dx/dt, in STATES order.
+        Parameters and returns as ``Component.derivatives``.
         """
         dxdt = [0.0] * N
         for m in self._mounts:

@@ -202,19 +202,7 @@ class WireRope(_RopeZ):
     def derivatives(self, t, x, u):
         """ẇ = A·l̇ − β·|l̇|·|w|^(n−1)·w − γ·l̇·|w|^n per local axis (elements.bouc_wen_rate).
 
-        Parameters
-        ----------
-        t : float
-            Time (s).
-        x : list of float
-            States, in STATES order.
-        u : list of float
-            Inputs, in INPUTS order.
-
-        Returns
-        -------
-        list of float
-            dx/dt, in STATES order.
+        Parameters and returns as ``Component.derivatives``.
         """
         dxdt = [0.0] * (3 * N)
         if not self._bw:
@@ -394,19 +382,7 @@ class SemiActive(_RopeZ):
     def derivatives(self, t, x, u):
         """ċ = (c_cmd − c)/valve_tau per mount (elements.valve_rate); zeros for an ideal valve.
 
-        Parameters
-        ----------
-        t : float
-            Time (s).
-        x : list of float
-            States, in STATES order.
-        u : list of float
-            Inputs, in INPUTS order.
-
-        Returns
-        -------
-        list of float
-            dx/dt, in STATES order.
+        Parameters and returns as ``Component.derivatives``.
         """
         dxdt = [0.0] * N
         if not self._active_x:
