@@ -454,14 +454,7 @@ class IsolatorBase(Component):
         Absent mounts carry no force and report their free relative motion. WireRope replaces
         this by an unrolled copy, held bit-equal to it by tests/test_isolator_records.py.
 
-        Parameters
-        ----------
-        t : float
-            Time (s); the law does not depend on it.
-        x : list of float
-            States, in STATES order.
-        u : list of float
-            Inputs, in INPUTS order.
+        Parameters as ``Component.output_map`` (the law does not depend on t).
 
         Returns
         -------
