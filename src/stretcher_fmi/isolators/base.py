@@ -257,8 +257,9 @@ def backbone(D, ka, kb, ids, p, ip):
 class Mount(NamedTuple):
     """One active mount's constants, fixed by ``IsolatorBase.setup()``.
 
-    The hot loops unpack a record whole, by these names in this order (a plain tuple's
-    speed); tests/test_isolator_records.py holds every such unpacking to the field order.
+    Readable code reads the fields by name; the hot loops unpack the same values whole, from
+    the exact tuples of ``IsolatorBase._rows``, by these names in this order
+    (tests/test_isolator_records.py holds every such unpacking to the field order).
 
     Attributes
     ----------
@@ -387,6 +388,9 @@ class IsolatorBase(Component):
             self._static.append(sg)
             self._mounts.append(Mount(j, bi, ti, W, ident, *R[0], *R[1], *R[2],
                                       Ds[0], Ds[1], Dz, gs[0], gs[1], gz, *sg))
+        # the same records as exact tuples for the hot loops: CPython 3.11 unpacks an exact
+        # tuple in one specialised step, a NamedTuple through its iterator (+0.1 µs a mount)
+        self._rows = [tuple(m) for m in self._mounts]
         self._active_x = self._active_states()
 
     def _bb_fn(self, ka, kb):
@@ -465,9 +469,9 @@ class IsolatorBase(Component):
         clr = lim[0] if lim else 0.0
         law = self._local_force
         fo, do, co = [], [], [0.0] * N
-        for m in self._mounts:
+        for m, row in zip(self._mounts, self._rows):
             (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-             _Dsx, _Dsy, _Dsz, _gsx, _gsy, _gsz, sgx, sgy, sgz) = m
+             _Dsx, _Dsy, _Dsz, _gsx, _gsy, _gsz, sgx, sgy, sgz) = row
             dx = u[ti] - u[bi]
             dy = u[ti + 1] - u[bi + 1]
             dz = u[ti + 2] - u[bi + 2]

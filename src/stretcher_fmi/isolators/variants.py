@@ -47,7 +47,8 @@ class _RopeZ(IsolatorBase):
 
 
 class _RopeConstants(NamedTuple):
-    """WireRope's per-step constants, fixed by its setup(), unpacked whole by the fast path."""
+    """WireRope's per-step constants, fixed by its setup(); the fast path unpacks them whole
+    (as the exact tuple ``_wc``), the readable law reads them by name (``_rc``)."""
 
     soft: bool  # softening backbone (soft_ratio < 1)
     p2: bool  # ... with p = 2: one square root instead of two powers
@@ -108,11 +109,12 @@ class WireRope(_RopeZ):
         self._al = al
         self._hk = tuple((1.0 - al) * p[f"k{a}"] for a in "xyz")
         self._bwp = (p["bw_A"], p["bw_beta"], p["bw_gamma"], p["bw_n"])
-        self._wc = _RopeConstants(
+        self._rc = _RopeConstants(
             self._soft, self._soft and p["soft_p"] == 2.0, self._ids, self._ids ** 2,
             self._sp, self._sip, *self._kab["x"], *self._kab["y"], *self._kab["z"],
             p["cx"], p["cy"], p["cz"], self._bw, al, *self._hk,
             self._lim, self._lim[0] if self._lim else 0.0)
+        self._wc = tuple(self._rc)  # exact tuple: unpacked in one step (IsolatorBase.setup)
         if self._bw and p["bw_A"] > 0.0 and p["bw_beta"] + p["bw_gamma"] <= 0.0:
             self._problem("bw_gamma", "must satisfy bw_beta + bw_gamma > 0 (bounded hysteresis)")
 
@@ -123,7 +125,7 @@ class WireRope(_RopeZ):
         """The readable law, per local axis a (class doc): the elastic part
         e = S_a(D_s + l) − S_a(D_s) (softening) or −k_a·l (linear: no static term to cancel),
         then α·e − (1 − α)·k_a·w_a with Bouc-Wen, then − c_a·l̇_a."""
-        c = self._wc
+        c = self._rc
         axes = zip((lx, ly, lz), (wx, wy, wz), (m.Dsx, m.Dsy, m.Dsz), (m.gsx, m.gsy, m.gsz),
                    (self._gxf, self._gyf, self._gz), (c.kax, c.kay, c.kaz), (c.cx, c.cy, c.cz),
                    self._hk)
@@ -147,7 +149,7 @@ class WireRope(_RopeZ):
          bw, al, hx, hy, hz, lim, clr) = self._wc
         fo, do, co = [], [], [0.0] * N
         for (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-             Dsx, Dsy, Dsz, gsx, gsy, gsz, sgx, sgy, sgz) in self._mounts:
+             Dsx, Dsy, Dsz, gsx, gsy, gsz, sgx, sgy, sgz) in self._rows:
             dx = u[ti] - u[bi]
             dy = u[ti + 1] - u[bi + 1]
             dz = u[ti + 2] - u[bi + 2]
@@ -209,7 +211,7 @@ class WireRope(_RopeZ):
             return dxdt
         A, beta, gamma, n = self._bwp
         for (j, bi, ti, _W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-             _Dsx, _Dsy, _Dsz, _gsx, _gsy, _gsz, _sgx, _sgy, _sgz) in self._mounts:
+             _Dsx, _Dsy, _Dsz, _gsx, _gsy, _gsz, _sgx, _sgy, _sgz) in self._rows:
             vx = u[ti + 3] - u[bi + 3]
             vy = u[ti + 4] - u[bi + 4]
             vz = u[ti + 5] - u[bi + 5]
