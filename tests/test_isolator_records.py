@@ -53,7 +53,7 @@ def test_wire_rope_fast_path_is_bit_equal_to_the_readable_law(bw, backbone, fram
 def test_wire_rope_readable_law_is_not_the_production_one():
     # the bit-equality above compares two different code paths, not one with itself
     assert WireRope.output_map is not IsolatorBase.output_map
-    assert WireRope._local_force is not IsolatorBase._local_force
+    assert IsolatorBase._local_force is None and callable(WireRope._local_force)
 
 
 def _unpackings(tree):

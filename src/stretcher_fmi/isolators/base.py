@@ -314,9 +314,9 @@ class IsolatorBase(Component):
     A variant implements ``_z_setup()`` (its local-z constants from self.p),
     ``_z_static(j, tz) -> (D_s, D_u, g_s)`` (static local z extension carrying the local z
     force tz, the free reference from which the reported deflection counts, and the local z
-    elastic force at D_s that its law subtracts; 0 if it needs none) and, unless it replaces
-    ``_local_force``, ``_fz(m, lz, wz, x, u)`` (local z force minus its static value for the
-    ``Mount`` m).
+    elastic force at D_s that its law subtracts; 0 if it needs none) and
+    ``_fz(m, lz, wz, x, u)`` (local z force minus its static value for the ``Mount`` m), or
+    instead of the whole local law ``_local_force`` (``output_map``).
     Local x and y are wire rope springs: ``backbone`` with kx/ky and the softening parameters,
     plus viscous cx/cy.
 
@@ -330,6 +330,9 @@ class IsolatorBase(Component):
     OUTPUTS = _outputs()
     FEEDTHROUGH = _feedthrough()
     LAZY_STEP_OUTPUTS = True  # fmu_glue: outputs formed when read (they depend on inputs)
+    # a variant whose law is not rope x, y plus _fz sets a method
+    # _local_force(m, lx, ly, lz, wx, wy, wz, x, u) -> (f_x, f_y, f_z) (output_map)
+    _local_force = None
 
     # ---- setup -----------------------------------------------------------------------
     def setup(self) -> None:
@@ -451,7 +454,11 @@ class IsolatorBase(Component):
         Per active mount (``Mount`` m), with d = top − base and v its rate (global axes):
 
             l = Rᵀ·d,  l̇ = Rᵀ·v                     local extension and its rate
-            f = _local_force(m, l, l̇, x, u)          local force on the deck minus its static
+            f = local force on the deck minus its static value:
+                f_x = S_x(D_s + l_x) − S_x(D_s) − c_x·l̇_x   (wire rope; −k_x·l_x − c_x·l̇_x
+                f_y likewise                               when linear: no static term)
+                f_z = _fz(m, l_z, l̇_z, x, u)               (the variant's law)
+              or all three from the variant's ``_local_force(m, l, l̇, x, u)`` if it has one
             force = (0, 0, W) + R·f, plus limiter_force(d_z, v_z) on z while |d_z| > clearance
             defl = (sgx, sgy, sgz) + d,   contact = 1 while the limiter acts
 
@@ -467,11 +474,13 @@ class IsolatorBase(Component):
         """
         lim = self._lim
         clr = lim[0] if lim else 0.0
+        soft, gxf, gyf, kx, ky, cx, cy = self._xy
         law = self._local_force
+        fz = self._fz if law is None else None
         fo, do, co = [], [], [0.0] * N
         for m, row in zip(self._mounts, self._rows):
             (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-             _Dsx, _Dsy, _Dsz, _gsx, _gsy, _gsz, sgx, sgy, sgz) = row
+             Dsx, Dsy, _Dsz, gsx, gsy, _gsz, sgx, sgy, sgz) = row
             dx = u[ti] - u[bi]
             dy = u[ti + 1] - u[bi + 1]
             dz = u[ti + 2] - u[bi + 2]
@@ -490,7 +499,16 @@ class IsolatorBase(Component):
                 wx = r00 * vx + r10 * vy + r20 * vz
                 wy = r01 * vx + r11 * vy + r21 * vz
                 wz = r02 * vx + r12 * vy + r22 * vz
-            ex, ey, ez = law(m, lx, ly, lz, wx, wy, wz, x, u)
+            if law is not None:
+                ex, ey, ez = law(m, lx, ly, lz, wx, wy, wz, x, u)
+            else:
+                if soft:
+                    ex = gxf(Dsx + lx) - gsx - cx * wx
+                    ey = gyf(Dsy + ly) - gsy - cy * wy
+                else:
+                    ex = 0.0 - kx * lx - cx * wx  # 0.0 first: +0.0 rather than -0.0 at rest
+                    ey = 0.0 - ky * ly - cy * wy
+                ez = fz(m, lz, wz, x, u)
             if ident:
                 fo += (ex, ey, ez + W)
             else:
@@ -503,20 +521,6 @@ class IsolatorBase(Component):
         if self._idle:
             return self._with_idle(fo, do, co, u)
         return fo + do + co
-
-    def _local_force(self, m, lx, ly, lz, wx, wy, wz, x, u):
-        """Local force on the deck minus its static value, (f_x, f_y, f_z), of mount m at
-        local extension l and rate l̇: x and y wire rope springs, S(D_s + l) − S(D_s) − c·l̇
-        when softening, −k·l − c·l̇ when linear (no static term to cancel); z the variant's
-        ``_fz``."""
-        soft, gxf, gyf, kx, ky, cx, cy = self._xy
-        if soft:
-            ex = gxf(m.Dsx + lx) - m.gsx - cx * wx
-            ey = gyf(m.Dsy + ly) - m.gsy - cy * wy
-        else:
-            ex = 0.0 - kx * lx - cx * wx  # 0.0 first: +0.0 rather than -0.0 at rest
-            ey = 0.0 - ky * ly - cy * wy
-        return ex, ey, self._fz(m, lz, wz, x, u)
 
     def _with_idle(self, fo, do, co, u):
         """Put absent mounts (no force, free relative motion) back in their places."""
