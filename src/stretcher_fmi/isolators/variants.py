@@ -139,8 +139,8 @@ class WireRope(_RopeZ):
 
     def output_map(self, t, x, u):
         """``IsolatorBase.output_map`` with ``_local_force`` inlined and unrolled over the
-        three axes, constants precomputed (docs/design.md §8): 1.8 times as fast (2.8 with
-        Bouc-Wen; measured per call), held bit-equal to the readable law by
+        three axes, constants precomputed (docs/design.md §8): 1.8 to 2.8 times as fast per
+        call (measured, Bouc-Wen on and off), held bit-equal to the readable law by
         tests/test_isolator_records.py.
 
         Parameters and returns as ``IsolatorBase.output_map``.
