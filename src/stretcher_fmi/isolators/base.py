@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from math import sqrt
 from dataclasses import replace
+from typing import NamedTuple
 
 from .. import ports
 from ..component import Component, Param, Port
@@ -79,15 +80,47 @@ def _feedthrough():
 
 
 def mass_spring_mode(k: float, c: float, m: float) -> tuple[float, float]:
-    """Undamped natural frequency f_n = √(k/m)/2π (Hz) and damping ratio ζ = c/(2√(k m)) of a
-    mass m on a spring k and a viscous damper c; (nan, nan) unless k > 0 and m > 0."""
+    """Undamped natural frequency f_n = √(k/m)/2π and damping ratio ζ = c/(2√(k m)) of a mass m
+    on a spring k and a viscous damper c.
+
+    Parameters
+    ----------
+    k : float
+        Stiffness (N/m).
+    c : float
+        Viscous damping (N s/m).
+    m : float
+        Mass (kg).
+
+    Returns
+    -------
+    tuple of float
+        (f_n in Hz, ζ); (nan, nan) unless k > 0 and m > 0.
+    """
     if not (k > 0.0 and m > 0.0):
         return math.nan, math.nan
     return math.sqrt(k / m) / (2.0 * math.pi), c / (2.0 * math.sqrt(k * m))
 
 
 def common_params(**defaults) -> tuple[Param, ...]:
-    """The parameters every variant has; keyword arguments override defaults by name."""
+    """The parameters every variant has.
+
+    Parameters
+    ----------
+    **defaults
+        New default values by parameter name (e.g. ``kz=2737.0``).
+
+    Returns
+    -------
+    tuple of Param
+        Stiffness, damping, softening, mount frame, layout, static loads, active flags and
+        limiter parameters, in that order.
+
+    Raises
+    ------
+    KeyError
+        For a keyword that names no common parameter.
+    """
     ps = [
         Param("kx", 20000.0, "N/m", 0.0, 1e8, "stiffness along the local x axis, per mount"),
         Param("ky", 20000.0, "N/m", 0.0, 1e8, "stiffness along the local y axis, per mount"),
@@ -130,7 +163,18 @@ def common_params(**defaults) -> tuple[Param, ...]:
 
 
 def rotation(roll: float, pitch: float, yaw: float) -> list[list[float]]:
-    """R = Rz(yaw)·Ry(pitch)·Rx(roll), angles in rad; maps local to global."""
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll); maps local to global.
+
+    Parameters
+    ----------
+    roll, pitch, yaw : float
+        Angles (rad), right-hand rule.
+
+    Returns
+    -------
+    list of list of float
+        R as three rows.
+    """
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -140,7 +184,24 @@ def rotation(roll: float, pitch: float, yaw: float) -> list[list[float]]:
 
 
 def solve_decreasing(g, target: float, scale: float, limit: float = 10.0):
-    """D with g(D) = target for a continuous decreasing g (bisection); None if |D| > limit."""
+    """D with g(D) = target for a continuous decreasing g (bisection to the last bit).
+
+    Parameters
+    ----------
+    g : callable
+        g(D) -> float, continuous and decreasing.
+    target : float
+        The value sought.
+    scale : float
+        First bracket width (m), e.g. |target|/stiffness; doubled until it brackets.
+    limit : float, optional
+        Largest |D| searched (default 10).
+
+    Returns
+    -------
+    float or None
+        The root, or None if |D| would exceed limit.
+    """
     g0 = g(0.0)
     if g0 == target:
         return 0.0
@@ -172,29 +233,114 @@ def backbone(D, ka, kb, ids, p, ip):
     """Force on deck of the softening wire rope backbone, −[ka·D + kb·D/(1 + |D·ids|^p)^ip]
     (elements.softening_force with ka = r·k, kb = (1 − r)·k, ids = 1/d_s, ip = 1/p). The
     per-step code repeats this expression verbatim (p = 2: with a square root, see
-    ``IsolatorBase._bb_fn``) so that f(D_s) − f(D_s) is exactly 0."""
+    ``IsolatorBase._bb_fn``) so that f(D_s) − f(D_s) is exactly 0.
+
+    Parameters
+    ----------
+    D : float
+        Extension (m).
+    ka, kb : float
+        Linear and softening parts of the stiffness (N/m).
+    ids : float
+        1/d_s (1/m).
+    p, ip : float
+        Sharpness p and 1/p.
+
+    Returns
+    -------
+    float
+        Force on the deck (N).
+    """
     return -(ka * D + kb * D / (1.0 + (abs(D) * ids) ** p) ** ip)
 
 
+class Mount(NamedTuple):
+    """One active mount's constants, fixed by ``IsolatorBase.setup()``.
+
+    Readable code reads the fields by name; the hot loops unpack the same values whole, from
+    the exact tuples of ``IsolatorBase._rows``, by these names in this order
+    (tests/test_isolator_records.py holds every such unpacking to the field order).
+
+    Attributes
+    ----------
+    j : int
+        Mount index 0..N-1: its state and limiter-contact slot.
+    bi, ti : int
+        Input index of ``base{j+1}_x`` (floor end) and ``top{j+1}_x`` (deck end); y, z, vx, vy,
+        vz follow each.
+    W : float
+        Static vertical load (N).
+    ident : bool
+        R is the identity: the rotation arithmetic is skipped.
+    r00 ... r22 : float
+        R = Rz(yaw)·Ry(pitch)·Rx(roll), local -> global, row by row.
+    Dsx, Dsy, Dsz : float
+        Static local extension D_s (m); z as the variant's ``_z_static`` gives it.
+    gsx, gsy, gsz : float
+        Local elastic force at D_s (N), subtracted so that zero inputs give exactly the static
+        force.
+    sgx, sgy, sgz : float
+        Global static extension from the free reference (m): ``defl{i}_*`` at rest.
+    """
+
+    j: int
+    bi: int
+    ti: int
+    W: float
+    ident: bool
+    r00: float
+    r01: float
+    r02: float
+    r10: float
+    r11: float
+    r12: float
+    r20: float
+    r21: float
+    r22: float
+    Dsx: float
+    Dsy: float
+    Dsz: float
+    gsx: float
+    gsy: float
+    gsz: float
+    sgx: float
+    sgy: float
+    sgz: float
+
+
 class IsolatorBase(Component):
-    """Four mounts between floor and deck; the variants define the local z law.
+    """Four mounts between floor and deck; the variants define the local force law.
 
     A variant implements ``_z_setup()`` (its local-z constants from self.p),
-    ``_z_static(j, tz) -> (D_s, D_u)`` (static local z extension carrying the local z force
-    tz, and the free reference from which the reported deflection counts) and, unless it
-    replaces ``output_map``, ``_fz(j, m, lz, wz, x, u)`` (local z force minus its static
-    value).
+    ``_z_static(j, tz) -> (D_s, D_u, g_s)`` (static local z extension carrying the local z
+    force tz, the free reference from which the reported deflection counts, and the local z
+    elastic force at D_s that its law subtracts; 0 if it needs none) and
+    ``_fz(m, lz, wz, x, u)`` (local z force minus its static value for the ``Mount`` m), or
+    instead of the whole local law ``_local_force`` (``output_map``).
     Local x and y are wire rope springs: ``backbone`` with kx/ky and the softening parameters,
     plus viscous cx/cy.
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
     """
 
     INPUTS = _inputs()
     OUTPUTS = _outputs()
     FEEDTHROUGH = _feedthrough()
     LAZY_STEP_OUTPUTS = True  # fmu_glue: outputs formed when read (they depend on inputs)
+    # a variant whose law is not rope x, y plus _fz sets a method
+    # _local_force(m, lx, ly, lz, wx, wy, wz, x, u) -> (f_x, f_y, f_z) (output_map)
+    _local_force = None
 
     # ---- setup -----------------------------------------------------------------------
     def setup(self) -> None:
+        """Derive the per-step constants and each mount's static equilibrium from self.p.
+
+        Per local axis, f_j(D_j) = [Rᵀ·(0, 0, W)]_j is solved by bisection; problems (no static
+        deflection) are recorded and raised by ``check_consistency``/``initialize``.
+        """
         p = self.p
         self._problems: list[tuple[str, str]] = []
         ratio = p["soft_ratio"]
@@ -212,6 +358,8 @@ class IsolatorBase(Component):
         pitch, yaw = math.radians(p["orient_pitch"]), math.radians(p["orient_yaw"])
         self._gxf = self._bb_fn(*self._kab["x"])
         self._gyf = self._bb_fn(*self._kab["y"])
+        self._xy = (self._soft, self._gxf, self._gyf, self._kab["x"][0], self._kab["y"][0],
+                    p["cx"], p["cy"])
         self._mounts, self._idle, self._static = [], [], []
         self._is_active = [bool(p[f"mount{j + 1}_active"]) for j in range(N)]
         for j in range(N):
@@ -237,12 +385,15 @@ class IsolatorBase(Component):
                     D = 0.0
                 Ds.append(D)
                 gs.append(g(D))
-            Dz, Du = self._z_static(j, t[2])
+            Dz, Du, gz = self._z_static(j, t[2])
             loc = (Ds[0], Ds[1], Dz - Du)  # static extension from the free reference
             sg = tuple(R[r][0] * loc[0] + R[r][1] * loc[1] + R[r][2] * loc[2] for r in range(3))
             self._static.append(sg)
-            self._mounts.append((j, bi, ti, W, ident, *R[0], *R[1], *R[2],
-                                 Ds[0], Ds[1], Dz, gs[0], gs[1], *sg))
+            self._mounts.append(Mount(j, bi, ti, W, ident, *R[0], *R[1], *R[2],
+                                      Ds[0], Ds[1], Dz, gs[0], gs[1], gz, *sg))
+        # the same records as exact tuples for the hot loops: CPython 3.11 unpacks an exact
+        # tuple in one specialised step, a NamedTuple through its iterator (+0.1 µs a mount)
+        self._rows = [tuple(m) for m in self._mounts]
         self._active_x = self._active_states()
 
     def _bb_fn(self, ka, kb):
@@ -264,12 +415,33 @@ class IsolatorBase(Component):
 
     # ---- checks --------------------------------------------------------------------------
     def check_consistency(self) -> None:
+        """Run setup() and raise the first problem it found.
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter (e.g. no static deflection under the load).
+        """
         self.setup()
         if self._problems:
             name, message = self._problems[0]
             raise ParameterError(self.NAME, name, message)
 
     def initialize(self, t0: float, u: list[float]) -> None:
+        """Start at t0 with inputs u, after the parameter checks.
+
+        Parameters
+        ----------
+        t0 : float
+            Start time (s).
+        u : list of float
+            Inputs in INPUTS order.
+
+        Raises
+        ------
+        ParameterError
+            If setup() found a problem.
+        """
         if self._problems:
             name, message = self._problems[0]
             raise ParameterError(self.NAME, name, message)
@@ -277,16 +449,38 @@ class IsolatorBase(Component):
 
     # ---- per step --------------------------------------------------------------------
     def output_map(self, t, x, u):
-        soft, gxf, gyf = self._soft, self._gxf, self._gyf
-        kx, ky = self._kab["x"][0], self._kab["y"][0]
-        cx, cy = self.p["cx"], self.p["cy"]
+        """Outputs at time t for states x and inputs u: the output law of every variant.
+
+        Per active mount (``Mount`` m), with d = top − base and v its rate (global axes):
+
+            l = Rᵀ·d,  l̇ = Rᵀ·v                     local extension and its rate
+            f = local force on the deck minus its static value:
+                f_x = S_x(D_s + l_x) − S_x(D_s) − c_x·l̇_x   (wire rope; −k_x·l_x − c_x·l̇_x
+                f_y likewise                               when linear: no static term)
+                f_z = _fz(m, l_z, l̇_z, x, u)               (the variant's law)
+              or all three from the variant's ``_local_force(m, l, l̇, x, u)`` if it has one
+            force = (0, 0, W) + R·f, plus limiter_force(d_z, v_z) on z while |d_z| > clearance
+            defl = (sgx, sgy, sgz) + d,   contact = 1 while the limiter acts
+
+        Absent mounts carry no force and report their free relative motion. WireRope replaces
+        this by an unrolled copy, held bit-equal to it by tests/test_isolator_records.py.
+
+        Parameters as ``Component.output_map`` (the law does not depend on t).
+
+        Returns
+        -------
+        list of float
+            ``force{i}_x/y/z`` (N), ``defl{i}_x/y/z`` (m), ``limiter{i}_contact``, i = 1..N.
+        """
         lim = self._lim
         clr = lim[0] if lim else 0.0
-        fz = self._fz
+        soft, gxf, gyf, kx, ky, cx, cy = self._xy
+        law = self._local_force
+        fz = self._fz if law is None else None
         fo, do, co = [], [], [0.0] * N
-        for m in self._mounts:
+        for m, row in zip(self._mounts, self._rows):
             (j, bi, ti, W, ident, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-             Dsx, Dsy, _, gsx, gsy, sgx, sgy, sgz) = m
+             Dsx, Dsy, _Dsz, gsx, gsy, _gsz, sgx, sgy, sgz) = row
             dx = u[ti] - u[bi]
             dy = u[ti + 1] - u[bi + 1]
             dz = u[ti + 2] - u[bi + 2]
@@ -305,13 +499,16 @@ class IsolatorBase(Component):
                 wx = r00 * vx + r10 * vy + r20 * vz
                 wy = r01 * vx + r11 * vy + r21 * vz
                 wz = r02 * vx + r12 * vy + r22 * vz
-            if soft:
-                ex = gxf(Dsx + lx) - gsx - cx * wx
-                ey = gyf(Dsy + ly) - gsy - cy * wy
+            if law is not None:
+                ex, ey, ez = law(m, lx, ly, lz, wx, wy, wz, x, u)
             else:
-                ex = 0.0 - kx * lx - cx * wx  # 0.0 first: +0.0 rather than -0.0 at rest
-                ey = 0.0 - ky * ly - cy * wy
-            ez = fz(j, m, lz, wz, x, u)
+                if soft:
+                    ex = gxf(Dsx + lx) - gsx - cx * wx
+                    ey = gyf(Dsy + ly) - gsy - cy * wy
+                else:
+                    ex = 0.0 - kx * lx - cx * wx  # 0.0 first: +0.0 rather than -0.0 at rest
+                    ey = 0.0 - ky * ly - cy * wy
+                ez = fz(m, lz, wz, x, u)
             if ident:
                 fo += (ex, ey, ez + W)
             else:
@@ -341,7 +538,15 @@ class IsolatorBase(Component):
 
     def do_step(self, t: float, h: float, u: list[float]) -> None:
         """RK4 of the base class when there are live states; otherwise only the bookkeeping
-        (input slopes for extrapolation, last inputs)."""
+        (input slopes for extrapolation, last inputs).
+
+        Parameters
+        ----------
+        t, h : float
+            Step start and length (s).
+        u : list of float
+            Inputs at t.
+        """
         if self._active_x:
             super().do_step(t, h, u)
             return
@@ -351,16 +556,43 @@ class IsolatorBase(Component):
 
     # ---- reporting --------------------------------------------------------------------
     def static_deflection(self) -> list[tuple[float, float, float]]:
-        """Per mount, the global static extension (m) that ``defl{i}_*`` report at rest."""
+        """Per mount, the global static extension that ``defl{i}_*`` report at rest.
+
+        Returns
+        -------
+        list of tuple of float
+            (x, y, z) per mount (m); (0, 0, 0) for an absent one.
+        """
         return list(self._static)
 
     def static_sag(self) -> list[float]:
-        """Per mount, the static sag (m, positive downwards) = −defl{i}_z at rest."""
+        """Per mount, the static sag = −defl{i}_z at rest.
+
+        Returns
+        -------
+        list of float
+            Sag per mount (m, positive downwards).
+        """
         return [-s[2] for s in self._static]
 
     def force_deflection(self, deflections, axis: str = "z", mount: int = 1) -> list[float]:
-        """Quasi-static force on the deck (global axis) for top displacements from the static
-        position, at zero velocity and zero internal states: the curve to plot."""
+        """Quasi-static force on the deck for top displacements from the static position, at zero
+        velocity and zero internal states: the curve to plot.
+
+        Parameters
+        ----------
+        deflections : iterable of float
+            Displacements of the deck end (m) along the global axis.
+        axis : {"x", "y", "z"}, optional
+            Global axis of displacement and force (default "z").
+        mount : int, optional
+            Mount number 1..N (default 1).
+
+        Returns
+        -------
+        list of float
+            Total force on the deck (N, incl. the static load on z), one per deflection.
+        """
         k = "xyz".index(axis)
         ti = _NI + 6 * (mount - 1) + k
         x0 = [0.0] * len(self.STATES)
