@@ -25,8 +25,11 @@ from __future__ import annotations
 import ctypes
 import math
 import tempfile
+import weakref
 from contextlib import suppress
+from functools import partial
 from pathlib import Path
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -36,6 +39,7 @@ from .observers import _POSITION, DivergenceGuard, Observer, Recorder, Signal  #
 from .system import System
 
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+FMI2_WARNING = 1  # the status check: a call returning more than fmi2Warning has failed
 _EXTRACTED: dict[str, str] = {}
 _MODEL_DESCRIPTIONS: dict[str, object] = {}
 
@@ -147,49 +151,95 @@ def _raw_calls(slave):
         return raw["fmi2DoStep"], raw["fmi2GetReal"], raw["fmi2SetReal"], False
 
 
-# fmpy's logger proxy forwards every FMU's messages to the logger registered last, so one
-# shared logger routes them by instance name (a per-instance closure would see only the
-# messages of the newest instance).
-_MESSAGES: dict[str, list[str]] = {}
-_LOGGER = []
+class LogRouter:
+    """The FMU messages of one master's instances, the last ``keep`` per instance name.
+
+    fmpy's native logger proxy keeps one Python logger for the whole process (the one
+    registered last) and must never be left holding a freed one, so the ctypes callback is
+    one process-wide function, `_route`; each instance's callbacks carry its router's key as
+    componentEnvironment (which FMUs hand back with every message), and `_route` delivers
+    the message to that router. A router that is gone drops its messages.
+    """
+
+    _live: "weakref.WeakValueDictionary[int, LogRouter]" = weakref.WeakValueDictionary()
+    _callback = None  # the process-wide ctypes logger, created once
+
+    def __init__(self, keep: int = 20):
+        self.keep = keep
+        self.boxes: dict[str, list[str]] = {}
+        self.key = id(self)
+        LogRouter._live[self.key] = self
+
+    def mailbox(self, name: str) -> list[str]:
+        """An empty message list for instance ``name`` (replacing an earlier one)."""
+        box = self.boxes[name] = []
+        return box
+
+    def deliver(self, instance: str, message: str) -> None:
+        box = self.boxes.setdefault(instance, [])
+        box.append(message)
+        del box[:-self.keep]
+
+    def callbacks(self):
+        """fmi2CallbackFunctions for one instance, routed here (keep them alive with it)."""
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        if LogRouter._callback is None:
+            LogRouter._callback = fmi2CallbackLoggerTYPE(_route)
+        cb = fmi2CallbackFunctions()
+        cb.logger = LogRouter._callback
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.componentEnvironment = self.key
+        with suppress(Exception):  # older fmpy without the proxy: the logger is called directly
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(ctypes.byref(cb))
+        return cb
 
 
-def _shared_logger(logger_type):
-    if not _LOGGER:
-        def route(component, instance, status, category, message):
-            name = instance.decode("utf-8", "replace") if instance else ""
-            box = _MESSAGES.setdefault(name, [])
-            box.append(message.decode("utf-8", "replace") if message else "")
-            del box[:-20]
-        _LOGGER.append(logger_type(route))
-    return _LOGGER[0]
+def _route(environment, instance, status, category, message):
+    router = LogRouter._live.get(environment)
+    if router is not None:
+        router.deliver(instance.decode("utf-8", "replace") if instance else "",
+                       message.decode("utf-8", "replace") if message else "")
+
+
+class FastCalls(NamedTuple):
+    """The per-step FMI calls of one instance, prebuilt on its current buffers (issue 7):
+    each returns the FMI status (compare with FMI2_WARNING; `FmuInstance.raise_status` turns
+    a failure into the error), and a None entry means there is nothing to call."""
+
+    pull: Callable[[], None] | None              # inputs from the master's Y, or None
+    set_inputs: Callable[[], int] | None         # fmi2SetReal of every connected input
+    do_step: Callable[[float, float], int]       # fmi2DoStep(t, h)
+    get_outputs: Callable[[], int] | None        # fmi2GetReal of every requested output
 
 
 class FmuInstance:
     """One FMU instance with preallocated input/output buffers and raw FMI calls."""
 
-    def __init__(self, name: str, fmu_path: Path):
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
+    def __init__(self, name: str, fmu_path: Path, router: LogRouter | None = None):
+        """Instantiate one FMU.
+
+        Parameters
+        ----------
+        name : str
+            Instance name (the SSP element name).
+        fmu_path : Path
+            The .fmu file.
+        router : LogRouter, optional
+            Where the FMU's messages go (the master's); a private one if not given.
+        """
+        from fmpy.fmi2 import FMU2Slave
         self.name = name
         self.path = Path(fmu_path)
         self.md = model_description(self.path)
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.messages = _MESSAGES.setdefault(name, [])
-        del self.messages[:]
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = _shared_logger(fmi2CallbackLoggerTYPE)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        with suppress(Exception):  # older fmpy without the proxy: the logger is called directly
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(ctypes.byref(self._callbacks))
+        self.router = router if router is not None else LogRouter()
+        self.messages = self.router.mailbox(name)
+        self._callbacks = self.router.callbacks()
+        self.initialized = False  # fmi2ExitInitializationMode succeeded since the last reset
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=_extract(self.path),
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=name)
@@ -227,6 +277,28 @@ class FmuInstance:
         self._take = None          # (Y.take, index array) or None: nothing to copy
         self._scale: list = []     # (view of in_buf, factor) for factors other than 1
 
+    def set_pull(self, take, idx, scale) -> None:
+        """How `pull` fills the inputs: ``take(idx, out=in_buf)`` (the master's Y.take),
+        then each (view of the input buffer, factor) scaled in place (Master._plan_pull)."""
+        self._take = (take, idx)
+        self._scale = list(scale)
+
+    def fast_calls(self) -> FastCalls:
+        """The per-step calls on the current buffers (build them after `configure`, the
+        input buffer and the pull plan are final).
+
+        Returns
+        -------
+        FastCalls
+            pull / set_inputs / get_outputs (None where nothing is connected) and do_step.
+        """
+        do_step, c = self._do_step, self._c
+        return FastCalls(
+            pull=self.pull if self._take is not None else None,
+            set_inputs=partial(self._set_real, *self._set_args) if self._n_in else None,
+            do_step=lambda t, h: do_step(c, t, h, 1),
+            get_outputs=partial(self._get_real, *self._get_args) if self._n_out else None)
+
     def set_input_buffer(self, buf) -> None:
         self.in_buf = buf
         self._in_ptr = buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
@@ -247,18 +319,18 @@ class FmuInstance:
         if self._n_in:
             status = self._set_real(*self._set_args)
             if status > 1:
-                self._raise("fmi2SetReal", status, t)
+                self.raise_status("fmi2SetReal", status, t)
 
     def get_outputs(self, t: float) -> None:
         if self._n_out:
             status = self._get_real(*self._get_args)
             if status > 1:
-                self._raise("fmi2GetReal", status, t)
+                self.raise_status("fmi2GetReal", status, t)
 
     def do_step(self, t: float, h: float) -> None:
         status = self._do_step(self._c, t, h, 1)
         if status > 1:
-            self._raise("fmi2DoStep", status, t)
+            self.raise_status("fmi2DoStep", status, t)
 
     # ---- lifecycle --------------------------------------------------------------------
     def set_parameters(self, values: dict) -> None:
@@ -286,14 +358,18 @@ class FmuInstance:
 
     def exit_initialization(self) -> None:
         self._call("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
+        self.initialized = True
 
     def reset(self) -> None:
         self._call("fmi2Reset", self.slave.reset)
+        self.initialized = False
 
     def free(self) -> None:
-        """Best effort: a failed instance may refuse fmi2Terminate; it is freed anyway."""
-        with suppress(Exception):
-            self.slave.terminate()
+        """Best effort: fmi2Terminate if initialised (FMI allows it only then; a failed
+        instance may refuse it), then fmi2FreeInstance."""
+        if self.initialized:
+            with suppress(Exception):
+                self.slave.terminate()
         with suppress(Exception):
             # fmi2FreeInstance only: fmpy's freeInstance also dlclose()s the library, and
             # unloading pythonfmu's native library while the interpreter lives is unsafe.
@@ -304,13 +380,15 @@ class FmuInstance:
         try:
             return fn()
         except FMICallException as exc:
-            self._raise(name, exc.status, t)
+            self.raise_status(name, exc.status, t)
         except Exception as exc:
             if isinstance(exc, InputError):
                 raise
             raise SimulationError(str(exc), component=self.name, call=name, time=t) from exc
 
-    def _raise(self, call, status, t):
+    def raise_status(self, call: str, status: int, t: float | None) -> None:
+        """Raise the SimulationError of a failed call (status > FMI2_WARNING), with the
+        FMU's last message."""
         detail = self._last_message() or "no message from the FMU"
         raise SimulationError(detail, component=self.name, call=call, time=t,
                               status=_STATUS[status] if status < len(_STATUS) else str(status))
@@ -323,83 +401,101 @@ class FmuInstance:
 
 
 # ---- algorithms ---------------------------------------------------------------------------
-def _pull_of(inst: FmuInstance):
-    return inst.pull if inst._take is not None else None
-
-
 def exchange_plan(instances: list[FmuInstance]) -> list[tuple]:
-    """Flattened (instance, pull, setReal, args, getReal, args) per instance, for `exchange`."""
-    return [(inst, _pull_of(inst), inst._set_real if inst._n_in else None, inst._set_args,
-             inst._get_real if inst._n_out else None, inst._get_args) for inst in instances]
+    """(instance, its FastCalls) per instance, for `exchange`."""
+    return [(inst, inst.fast_calls()) for inst in instances]
 
 
 def exchange(plan: list[tuple], t: float) -> None:
     """Each instance in turn takes its inputs from Y and gives its outputs at time t: the
-    direct-feedthrough pass of a Gauss–Seidel step and of the initialisation."""
-    for inst, pull, set_real, set_args, get_real, get_args in plan:
+    direct-feedthrough pass of a Gauss–Seidel step and of the initialisation.
+
+    Parameters
+    ----------
+    plan : list of tuple
+        From `exchange_plan`, in evaluation order.
+    t : float
+        Time of the exchange (s), for error messages.
+    """
+    for inst, (pull, set_inputs, _, get_outputs) in plan:
         if pull is not None:
             pull()
-        if set_real is not None:
-            status = set_real(*set_args)
-            if status > 1:
-                inst._raise("fmi2SetReal", status, t)
-        if get_real is not None:
-            status = get_real(*get_args)
-            if status > 1:
-                inst._raise("fmi2GetReal", status, t)
+        if set_inputs is not None:
+            status = set_inputs()
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2SetReal", status, t)
+        if get_outputs is not None:
+            status = get_outputs()
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2GetReal", status, t)
 
 
 class GaussSeidel:
     """Sources (state outputs) set their inputs and step; then every FMU steps; sources give
     their outputs at t + h; direct-feedthrough FMUs then take their inputs at t + h and give
-    their outputs. ``prepare`` flattens that order into tuples of raw calls and prebuilt
-    ctypes arguments, so a step runs no per-instance Python method (issue 7)."""
+    their outputs. ``prepare`` flattens that order into lists of each instance's FastCalls,
+    so a step runs no per-instance Python method (issue 7)."""
 
     name = "gauss-seidel"
 
     def prepare(self, m: "Master") -> None:
-        self._pre = [(inst, _pull_of(inst), inst._set_real, inst._set_args)
-                     for inst in m.sources if inst._n_in]
-        self._steps = [(inst, inst._do_step, inst._c) for inst in m.instances]
-        self._post = [(inst, inst._get_real, inst._get_args)
-                      for inst in m.sources if inst._n_out]
+        """Flatten the step order of master ``m`` (after its initialisation)."""
+        src = exchange_plan(m.sources)
+        self._pre = [(inst, f.pull, f.set_inputs) for inst, f in src if f.set_inputs is not None]
+        self._steps = [(inst, inst.fast_calls().do_step) for inst in m.instances]
+        self._post = [(inst, f.get_outputs) for inst, f in src if f.get_outputs is not None]
         self._feed = exchange_plan(m.feedthrough)
 
     def step(self, m: "Master", t: float, h: float) -> None:
+        """One communication step from t to t + h (s)."""
         t1 = t + h
-        for inst, pull, set_real, args in self._pre:
+        for inst, pull, set_inputs in self._pre:
             if pull is not None:
                 pull()
-            status = set_real(*args)
-            if status > 1:
-                inst._raise("fmi2SetReal", status, t)
-        for inst, do_step, c in self._steps:
-            status = do_step(c, t, h, 1)
-            if status > 1:
-                inst._raise("fmi2DoStep", status, t)
-        for inst, get_real, args in self._post:
-            status = get_real(*args)
-            if status > 1:
-                inst._raise("fmi2GetReal", status, t1)
+            status = set_inputs()
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2SetReal", status, t)
+        for inst, do_step in self._steps:
+            status = do_step(t, h)
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2DoStep", status, t)
+        for inst, get_outputs in self._post:
+            status = get_outputs()
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2GetReal", status, t1)
         exchange(self._feed, t1)
 
 
 class Jacobi:
+    """Every FMU takes last step's outputs, then all step, then all give their outputs."""
+
     name = "jacobi"
 
     def prepare(self, m: "Master") -> None:
-        """Nothing to flatten: Jacobi's step is four plain loops over the instances."""
+        """Each instance's FastCalls, in the master's order."""
+        plan = exchange_plan(m.instances)
+        self._pull = [f.pull for _, f in plan if f.pull is not None]
+        self._set = [(inst, f.set_inputs) for inst, f in plan if f.set_inputs is not None]
+        self._steps = [(inst, f.do_step) for inst, f in plan]
+        self._get = [(inst, f.get_outputs) for inst, f in plan if f.get_outputs is not None]
 
     def step(self, m: "Master", t: float, h: float) -> None:
-        for inst in m.instances:
-            inst.pull()
-        for inst in m.instances:
-            inst.set_inputs(t)
-        for inst in m.instances:
-            inst.do_step(t, h)
+        """One communication step from t to t + h (s)."""
+        for pull in self._pull:
+            pull()
+        for inst, set_inputs in self._set:
+            status = set_inputs()
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2SetReal", status, t)
+        for inst, do_step in self._steps:
+            status = do_step(t, h)
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2DoStep", status, t)
         t1 = t + h
-        for inst in m.instances:
-            inst.get_outputs(t1)
+        for inst, get_outputs in self._get:
+            status = get_outputs()
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2GetReal", status, t1)
 
 
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
@@ -416,11 +512,12 @@ class Master:
         self.algorithm = ALGORITHMS[algorithm]()
         self.instances: list[FmuInstance] = []
         self.by_name: dict[str, FmuInstance] = {}
+        self.log = LogRouter()  # the FMU messages of this master's instances
         try:
             for el in system.elements.values():
                 if el.source not in fmu_paths:
                     raise InputError(f"component '{el.name}': no FMU '{el.source}' available")
-                inst = FmuInstance(el.name, fmu_paths[el.source])
+                inst = FmuInstance(el.name, fmu_paths[el.source], self.log)
                 self.instances.append(inst)
                 self.by_name[el.name] = inst
         except Exception:
@@ -471,8 +568,8 @@ class Master:
             self.y_offset[inst.name] = off
             off += n
         for inst in self.instances:
-            idx = np.zeros(inst._n_in, dtype=np.intp)
-            fac = np.ones(inst._n_in)
+            idx = np.zeros(len(inst.in_names), dtype=np.intp)
+            fac = np.ones(len(inst.in_names))
             for c in self.system.connections:
                 if c.end_element != inst.name:
                     continue
@@ -494,15 +591,16 @@ class Master:
         if (fac == 1.0).all() and (np.diff(idx) == 1).all():
             inst.set_input_buffer(self.Y[idx[0]:idx[0] + n])
             return
-        inst._take = (self.Y.take, idx)
+        scale = []
         k = 0
         while k < n:
             j = k
             while j + 1 < n and fac[j + 1] == fac[k]:
                 j += 1
             if fac[k] != 1.0:
-                inst._scale.append((inst.in_buf[k:j + 1], float(fac[k])))
+                scale.append((inst.in_buf[k:j + 1], float(fac[k])))
             k = j + 1
+        inst.set_pull(self.Y.take, idx, scale)
 
     def _order(self) -> None:
         """Split FMUs into state-output sources and direct-feedthrough ones (topologically)."""

@@ -255,6 +255,54 @@ class Component(ABC):
     def outputs(self, t: float, u: list[float]) -> list[float]:
         return self.output_map(t, self.x, u)
 
+    # ---- memory: everything that determines the future (FMU get/set/serialise state) ----
+    # the input bookkeeping of the stepping form (None until the first step sets it)
+    _STEP_MEMORY = ("_u_prev", "_u_last_rate", "_h_last", "_u_pp", "_lazy_rate")
+
+    def save_memory(self) -> dict:
+        """The component's whole memory, JSON-serialisable.
+
+        Returns
+        -------
+        dict
+            Parameters ``p``, states ``x``, the input bookkeeping of the stepping form and,
+            under ``extra``, what ``extra_state`` returns (memory a subclass adds).
+        """
+        memory = {"p": dict(self.p), "x": list(self.x)}
+        for name in self._STEP_MEMORY:
+            value = getattr(self, name, None)
+            memory[name] = list(value) if isinstance(value, (list, tuple)) else value
+        extra = self.extra_state()
+        if extra is not None:
+            memory["extra"] = extra
+        return memory
+
+    def restore_memory(self, memory: dict) -> None:
+        """Put back a memory from ``save_memory`` exactly (``setup`` reruns only if the
+        parameters differ).
+
+        Parameters
+        ----------
+        memory : dict
+            As returned by ``save_memory`` (possibly through JSON).
+        """
+        if memory["p"] != self.p:
+            self.p = dict(memory["p"])
+            self.setup()
+        self.x = list(memory["x"])
+        for name in self._STEP_MEMORY:
+            setattr(self, name, memory.get(name))
+        if "extra" in memory:
+            self.set_extra_state(memory["extra"])
+
+    def extra_state(self):
+        """Memory a subclass keeps beyond ``x`` and the input bookkeeping, JSON-serialisable,
+        or None. Override together with ``set_extra_state``."""
+        return None
+
+    def set_extra_state(self, state) -> None:
+        """Restore what ``extra_state`` returned."""
+
     def step_outputs(self, t: float, h: float, u: list[float]) -> list[float]:
         """One communication step as the FMU takes it: ``do_step(t, h, u)``, then the outputs
         at t + h with the inputs as the step saw them at its end. Components may override it

@@ -13,22 +13,68 @@ class by that exact ``class X(Fmi2Slave):`` line, so the script must keep that f
 - one step is ``Component.step_outputs`` (do_step and the outputs at its end together);
 - direct-feedthrough outputs recomputed lazily after inputs change;
 - parameter ranges checked at initialisation; any exception is logged with its context and
-  re-raised, which pythonfmu's C wrapper turns into fmi2Error (never a crash of the importer).
+  re-raised, which pythonfmu's C wrapper turns into fmi2Fatal (never a crash of the importer);
+- one state field, ``ModelState``, and the table ``ALLOWED`` of the states each FMI call may
+  be made in (as the Modelica Reference-FMUs): a call out of turn is refused with a log
+  message naming the call and the state;
+- FMU state = the glue's own fields + ``Component.save_memory()`` (the model owns its memory).
+The pythonfmu workarounds live in `stretcher_fmi.pythonfmu_compat`.
 """
 from __future__ import annotations
 
 from contextlib import suppress
+from enum import IntEnum
 from math import isfinite
 from operator import itemgetter
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+from . import pythonfmu_compat as compat
 from .errors import SimulationError
 
-# isolator inputs (m, m/s) within this bound cannot overflow its output map: lazy steps
-_SANE = 1e3
 _KINDS = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
+
+
+class ModelState(IntEnum):
+    """The FMI 2.0 co-simulation states of an instance (one bit each, for the masks)."""
+
+    INSTANTIATED = 1         # after fmi2Instantiate or fmi2Reset
+    INITIALIZATION_MODE = 2  # between fmi2EnterInitializationMode and fmi2ExitInitializationMode
+    STEP_COMPLETE = 4        # initialised; the last fmi2DoStep (if any) succeeded
+    STEP_FAILED = 8          # the last fmi2DoStep was discarded: roll back, terminate or reset
+    TERMINATED = 16          # after fmi2Terminate
+    ERROR = 32               # a call failed inside the model (initialisation, an output map)
+
+
+_I, _M, _C, _F, _T, _E = ModelState
+_ANY = _I | _M | _C | _F | _T | _E
+_READ = _M | _C | _F | _T | _E      # getters: not before fmi2EnterInitializationMode
+_WRITE = _I | _M | _C               # setters (parameters further restricted by variability)
+# FMI call -> the states it is allowed in (FMI 2.0 §4.2.4; Reference-FMUs' MASK_fmi2*)
+ALLOWED = {
+    "fmi2SetupExperiment": _I,
+    "fmi2EnterInitializationMode": _I,
+    "fmi2ExitInitializationMode": _M,
+    "fmi2DoStep": _C,
+    "fmi2Terminate": _C | _F,
+    "fmi2Reset": _ANY,
+    "fmi2GetReal": _READ, "fmi2GetInteger": _READ, "fmi2GetBoolean": _READ, "fmi2GetString": _READ,
+    "fmi2SetReal": _WRITE, "fmi2SetInteger": _WRITE, "fmi2SetBoolean": _WRITE,
+    "fmi2SetString": _WRITE,
+    "fmi2GetFMUstate": _ANY, "fmi2SetFMUstate": _ANY,
+}
+_STEP_OK, _GET_REAL, _SET_REAL = ALLOWED["fmi2DoStep"], ALLOWED["fmi2GetReal"], ALLOWED["fmi2SetReal"]
+
+# Isolator inputs (m, m/s) within this bound cannot overflow an output map, so a lazy step
+# (states only, outputs formed when read) cannot hide a failure the eager step would report.
+LAZY_INPUT_BOUND = 1e3
+
+
+def lazy_step_allowed(u: list[float]) -> bool:
+    """Whether a LAZY_STEP_OUTPUTS component may step lazily with inputs u: some inputs, all
+    finite and within ±LAZY_INPUT_BOUND (a sum of floats is non-finite iff a term is)."""
+    return bool(u) and isfinite(sum(u)) and max(u) < LAZY_INPUT_BOUND and min(u) > -LAZY_INPUT_BOUND
 
 
 class ComponentSlave(Fmi2Slave):
@@ -52,8 +98,9 @@ class ComponentSlave(Fmi2Slave):
         self._get_last: tuple = (None, None)
         self._set_last: tuple = (None, None)
         self._time = 0.0
-        self._initialized = False
-        self._terminated = False
+        # pythonfmu's register_variable reads each start value through get_*: every call
+        # passes while the variables are registered (all state bits), then INSTANTIATED
+        self._state = _ANY
         self._setup_pending = False
         self._stale = True
         # outputs of the last step still to be formed from the extrapolated inputs (lazy step)
@@ -77,6 +124,15 @@ class ComponentSlave(Fmi2Slave):
         for j, state in enumerate(cls.STATES):
             self._register_state(j, state)
         self._refresh_outputs()
+        self._state = _I
+
+    def to_xml(self, model_options=None):
+        """pythonfmu's builder (not an FMI call) reads the start values through get_*."""
+        state, self._state = self._state, _ANY
+        try:
+            return super().to_xml(model_options or {})
+        finally:
+            self._state = state
 
     # ---- registration -------------------------------------------------------------------
     def _register_real(self, name, causality, description, start, variability, initial=None):
@@ -151,14 +207,14 @@ class ComponentSlave(Fmi2Slave):
 
     def _set_param(self, vr, value):
         name = self.vars[vr].name
-        if self._initialized:
+        if self._state & (_C | _F):
             raise SimulationError(f"parameter '{name}' is fixed after initialisation",
                                   component=self.instance_name, call="fmi2SetReal")
         self.model.p[name] = float(value)
         self._setup_pending = True
 
     def _set_nonreal(self, name, value):
-        if self._initialized:
+        if self._state & (_C | _F):
             raise SimulationError(f"parameter '{name}' is fixed after initialisation",
                                   component=self.instance_name, call="fmi2Set")
         self.model.p[name] = value
@@ -166,6 +222,8 @@ class ComponentSlave(Fmi2Slave):
 
     # ---- fast value access --------------------------------------------------------------
     def get_real(self, vrs):
+        if not self._state & _GET_REAL:
+            self._refuse("fmi2GetReal")
         try:
             if self._stale:
                 self._refresh_outputs()
@@ -174,6 +232,7 @@ class ComponentSlave(Fmi2Slave):
                 last = self._get_last = self._get_plan(vrs)
             return last[1](self)
         except Exception as exc:  # e.g. the output map of new inputs fails: fmi2Fatal
+            self._state = _E
             self._fail("fmi2GetReal", exc)
 
     def _get_plan(self, vrs):
@@ -199,6 +258,8 @@ class ComponentSlave(Fmi2Slave):
         return plan
 
     def set_real(self, vrs, values):
+        if not self._state & _SET_REAL:
+            self._refuse("fmi2SetReal")
         try:
             last = self._set_last
             if vrs != last[0]:
@@ -239,8 +300,33 @@ class ComponentSlave(Fmi2Slave):
         plan = self._setters[key] = (list(vrs), fn)
         return plan
 
+    # the other types: pythonfmu's own getters/setters, after the state check
+    def get_integer(self, vrs):
+        self._check("fmi2GetInteger")
+        return super().get_integer(vrs)
+
+    def get_boolean(self, vrs):
+        self._check("fmi2GetBoolean")
+        return super().get_boolean(vrs)
+
+    def get_string(self, vrs):
+        self._check("fmi2GetString")
+        return super().get_string(vrs)
+
+    def set_integer(self, vrs, values):
+        self._check("fmi2SetInteger")
+        return super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._check("fmi2SetBoolean")
+        return super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        self._check("fmi2SetString")
+        return super().set_string(vrs, values)
+
     def _refresh_outputs(self):
-        if self._setup_pending and not self._initialized:
+        if self._setup_pending and self._state & (_I | _M):
             # parameters changed in initialisation mode: outputs read before
             # fmi2ExitInitializationMode (the master's start-value propagation) must reflect
             # them. An incomplete parameter set may not set up yet; exit reports it.
@@ -256,19 +342,35 @@ class ComponentSlave(Fmi2Slave):
         self._stale = False
 
     # ---- FMI calls ----------------------------------------------------------------------
+    def _check(self, call):
+        if not self._state & ALLOWED[call]:
+            self._refuse(call)
+
+    def _refuse(self, call):
+        """A call out of turn: logged, the state unchanged, then raised (pythonfmu turns it
+        into fmi2Fatal; compat.WORKAROUNDS 'refusal_status')."""
+        self._fail(call, SimulationError(f"not allowed in state {self._state.name}"))
+
     def setup_experiment(self, start_time, stop_time, tolerance):
+        self._check("fmi2SetupExperiment")
         self._time = float(start_time)
 
+    def enter_initialization_mode(self):
+        self._check("fmi2EnterInitializationMode")
+        self._state = _M
+
     def exit_initialization_mode(self):
+        self._check("fmi2ExitInitializationMode")
         try:
             self.model.check_parameters()
             self.model.setup()
             self.model.reset()
             self.model.initialize(self._time, list(self._u))
             self._setup_pending = False
+            self._state = _C
             self._refresh_outputs()
-            self._initialized = True
         except Exception as exc:
+            self._state = _E
             self._fail("fmi2ExitInitializationMode", exc)
         if self._u is self._u_start and self._u:
             # an instance attribute shadows the class's do_step for one step only (pythonfmu
@@ -295,14 +397,16 @@ class ComponentSlave(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         """A failed step is logged and returned as fmi2Discard (do_step -> False) rather than
-        raised: the instance stays usable and the master reports the logged message."""
-        if not self._initialized or self._terminated:
-            return self._discard("fmi2DoStep", "called after fmi2Terminate" if self._terminated
-                                 else "called before initialisation")
+        raised: the instance goes to STEP_FAILED, from where the importer can read it, roll
+        it back (fmi2SetFMUstate), terminate or reset it. A step out of turn is refused the
+        same way (fmi2Discard, the only failure status pythonfmu's doStep can return) and
+        leaves the state as it was."""
+        if not self._state & _STEP_OK:
+            self._discard("fmi2DoStep", f"not allowed in state {self._state.name}")
+            return False
         if not step_size > 0.0:
             return self._discard("fmi2DoStep", f"communication step must be positive, got {step_size!r}")
-        u = self._u
-        if self._lazy_step and u and isfinite(sum(u)) and max(u) < _SANE and min(u) > -_SANE:
+        if self._lazy_step and lazy_step_allowed(self._u):
             return self._do_step_lazy(current_time, step_size)
         try:
             y = self.model.step_outputs(current_time, step_size, self._u)
@@ -323,8 +427,8 @@ class ComponentSlave(Fmi2Slave):
         inputs: step the states only and form the outputs when they are read. A Gauss-Seidel
         master sets new inputs before it reads, so the outputs at the extrapolated inputs
         would be thrown away; read without new inputs they are exactly those of step_outputs.
-        Non-finite or absurd inputs (beyond ±_SANE) take the checked path of do_step, so
-        they still fail the step that received them."""
+        Non-finite or absurd inputs (not ``lazy_step_allowed``) take the checked path of
+        do_step, so they still fail the step that received them."""
         model = self.model
         try:
             model.do_step(current_time, step_size, self._u)
@@ -341,108 +445,63 @@ class ComponentSlave(Fmi2Slave):
 
     def terminate(self):
         """fmi2Terminate: no further steps until fmi2Reset."""
-        self._terminated = True
+        self._check("fmi2Terminate")
+        self._state = _T
 
     def _discard(self, call, message):
+        """Log a failed step at fmi2Error; the instance is then in STEP_FAILED."""
         self.log(f"{self.instance_name} ({type(self.model).__name__}) {call}: {message}", Fmi2Status.error)
+        if self._state is _C:
+            self._state = _F
         return False
 
     def reset(self):
         """fmi2Reset: back to the state after instantiation (parameters keep their values)."""
-        self._initialized = False
-        self._terminated = False
+        self._state = _I
         self.__dict__.pop("do_step", None)
         self.model.reset()
         self._stale = True
         self._step_pending = False
 
     # ---- FMU state: everything that determines the future, JSON-serialisable ----------------
-    _MEMORY = ("_u_prev", "_u_last_rate", "_h_last", "_u_pp", "_lazy_rate")
-
     def _get_fmu_state(self):
-        m = self.model
+        self._check("fmi2GetFMUstate")
         # outputs not yet formed (new inputs, a lazy step) are formed after a restore
-        state = {"r": list(self._r), "u": list(self._u), "y": list(self._y),
-                 "stale": self._stale, "step_pending": self._step_pending,
-                 "time": self._time, "init": self._initialized,
-                 "x": list(m.x), "p": dict(m.p)}
-        for name in self._MEMORY:
-            value = getattr(m, name, None)
-            state[name] = list(value) if isinstance(value, (list, tuple)) else value
-        if getattr(m, "_u_ref", None) is not None:  # the Vehicle's static force reference
-            state["_u_ref"] = list(m._u_ref)
-        extra = m.extra_state() if hasattr(m, "extra_state") else None
-        if extra is not None:
-            state["extra"] = extra
-        return state
+        return {"r": list(self._r), "u": list(self._u), "y": list(self._y),
+                "stale": self._stale, "step_pending": self._step_pending,
+                "time": self._time, "state": self._state.name,
+                "model": self.model.save_memory()}
 
     def _set_fmu_state(self, state):
-        m = self.model
+        self._check("fmi2SetFMUstate")
         self._r = list(state["r"])
         self._u = list(state["u"])
         self._y = list(state["y"])
         self._time = state["time"]
-        self._initialized = state["init"]
-        if state.get("p") is not None and state["p"] != m.p:
-            m.p = dict(state["p"])
-            m.setup()
-        m.x = list(state["x"])
-        for name in self._MEMORY:
-            setattr(m, name, state.get(name))
-        if "_u_ref" in state and hasattr(m, "_set_reference"):
-            m._set_reference(state["_u_ref"])
-        if "extra" in state:
-            m.set_extra_state(state["extra"])
-        self._stale = state.get("stale", False)
-        self._step_pending = state.get("step_pending", False)
+        self._state = ModelState[state["state"]]
+        self.model.restore_memory(state["model"])
+        self._stale = state["stale"]
+        self._step_pending = state["step_pending"]
 
     def _fail(self, call, exc):
         msg = f"{self.instance_name} ({type(self.model).__name__}) {call}: {exc}"
         self.log(msg, Fmi2Status.error)
-        # pythonfmu 0.7 releases the slave, its class and its log queue once when it turns
-        # an exception into fmi2Fatal, and again in fmi2FreeInstance: a second failure in the
-        # process then crashes the importer. One extra reference each keeps them valid (a
-        # small leak per failed call, never a crash).
-        import ctypes
-        for obj in (self, type(self), self._get_log_queue()):
-            ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+        compat.keep_alive_after_failure(self)
         raise exc
 
 
 def component_fmu(component_cls):
     """Class decorator: ``class Road(Fmi2Slave)`` becomes the slave of the Road physics."""
-    import sys
-    # pythonfmu 0.7's loader evaluates the script in a dict it releases after the first
-    # fmi2Instantiate; a second instance then crashes unless something keeps that dict
-    # alive (a class defined in the script does, through its methods' __globals__).
-    script_globals = sys._getframe(1).f_globals
+    script_globals = compat.pin_script_globals()
 
     def wrap(cls):
         body = {"COMPONENT": component_cls, "__module__": cls.__module__,
                 "__doc__": cls.__doc__ or component_cls.__doc__,
                 "_script_globals": script_globals}
-        body.update(_own_copies(ComponentSlave, _PER_STEP))
+        body.update(compat.per_class_copies(ComponentSlave, _PER_STEP))
         return type(cls.__name__, (ComponentSlave,), body)
     return wrap
 
 
-# the glue functions every step runs, copied per FMU class (see _own_copies)
+# the glue functions every step runs, copied per FMU class (compat.per_class_copies)
 _PER_STEP = ("do_step", "_do_step_lazy", "get_real", "set_real", "_refresh_outputs")
-
-
-def _own_copies(owner, names):
-    """Fresh copies of owner's functions, each with its own code object.
-
-    CPython 3.11+ specialises bytecode in place, per code object, for the types it meets: one
-    glue function shared by four FMU classes (and their four model classes) keeps falling
-    back to the generic path. A copy per class stays monomorphic (measured: the default
-    60 s co-simulation 6 % faster, benchmarks/bench_cosim.py)."""
-    import types
-    out = {}
-    for name in names:
-        f = owner.__dict__[name]
-        g = types.FunctionType(f.__code__.replace(), f.__globals__, f.__name__,
-                               f.__defaults__, f.__closure__)
-        g.__qualname__, g.__doc__, g.__kwdefaults__ = f.__qualname__, f.__doc__, f.__kwdefaults__
-        out[name] = g
-    return out

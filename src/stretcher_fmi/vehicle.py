@@ -256,6 +256,13 @@ class Vehicle(LinearSteppingMixin, Component):
         self._lin_invalidate()
         self._tyre0 = self._static_tyre_loads()
 
+    def extra_state(self):
+        """The static force reference taken at initialisation (FMU state)."""
+        return {"u_ref": list(self._u_ref)}
+
+    def set_extra_state(self, state):
+        self._set_reference(state["u_ref"])
+
     def input_start_values(self) -> list[float]:
         """Flat road, and the default stretcher's weight on the floor at each mount (the
         isolator's force on the floor, −static_load): a master that sets the mount forces
