@@ -167,6 +167,8 @@ def run_job(job: dict) -> dict:
         rows = Host(fmu, "child").run(in_names, out_names, job["inputs"], job["h"],
                                       job.get("params"))
         return {"rows": rows, "modules": _module_files(), "unzip_dir": extracted(fmu)}
+    if job["kind"] == "calls":
+        return call_table(fmu, job)
     host = Host(fmu, "failing")
     result = {"status": None, "messages": []}
     for action, arg in job["actions"]:  # the first failure is recorded; the rest still run
@@ -191,6 +193,87 @@ def run_job(job: dict) -> dict:
     result["fresh_outputs"] = fresh.get_real(out_names)
     fresh.free()
     return result
+
+
+# ---- every FMI call in every state (tests/test_fmu_state_machine.py) ----------------------
+def _drive(host, state, job):
+    """Bring a fresh instance into one FMI 2.0 co-simulation state."""
+    f = host.fmu
+    if state == "INSTANTIATED":
+        return
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    if state == "INITIALIZATION_MODE":
+        return
+    if state == "ERROR":  # initialisation fails inside the model
+        host.set(job["bad_parameter"])
+        try:
+            f.exitInitializationMode()
+        except Exception:
+            return
+        raise AssertionError("the bad parameter was accepted")
+    f.exitInitializationMode()
+    if state == "TERMINATED":
+        f.terminate()
+    elif state == "STEP_FAILED":  # a discarded step
+        host.set({job["input"]: float("nan")})
+        try:
+            f.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+        except Exception:
+            return
+        raise AssertionError("the NaN input did not fail the step")
+
+
+def _cell(host, call, job):
+    f, vr = host.fmu, host.vars
+    out, inp, ipar = (vr[job[k]].valueReference for k in ("output", "input", "int_parameter"))
+    if call == "fmi2SetupExperiment":
+        f.setupExperiment(startTime=0.0)
+    elif call == "fmi2EnterInitializationMode":
+        f.enterInitializationMode()
+    elif call == "fmi2ExitInitializationMode":
+        f.exitInitializationMode()
+    elif call == "fmi2DoStep":
+        f.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+    elif call == "fmi2Terminate":
+        f.terminate()
+    elif call == "fmi2Reset":
+        f.reset()
+    elif call == "fmi2GetReal":
+        f.getReal([out])
+    elif call == "fmi2SetReal":
+        f.setReal([inp], [0.001])
+    elif call == "fmi2GetInteger":
+        f.getInteger([ipar])
+    elif call == "fmi2SetInteger":
+        f.setInteger([ipar], [2])
+    elif call == "fmi2GetFMUstate":
+        f.getFMUstate()
+    elif call == "fmi2SetFMUstate":
+        state = f.getFMUstate()  # taken in the same state: only the set is under test
+        f.setFMUstate(state)
+    else:
+        raise ValueError(call)
+
+
+def call_table(fmu, job):
+    """{state: {call: [status, messages]}}: each call on a fresh instance in each state.
+    Failed instances are not freed (see run_job)."""
+    from fmpy.fmi1 import FMICallException
+    table = {}
+    for state in job["states"]:
+        row = table[state] = {}
+        for call in job["calls"]:
+            host = Host(fmu, "cell")
+            _drive(host, state, job)
+            start = len(host.messages)
+            try:
+                _cell(host, call, job)
+                status = 0
+            except FMICallException as exc:
+                status = exc.status
+            row[call] = [status, [m for _, m in host.messages[start:]]]
+    return {"table": table}
 
 
 def _module_files():

@@ -386,7 +386,7 @@ def test_do_step_before_initialisation_fails_cleanly(fmus):
     r = child({"fmu": str(fmus["Damped"]), "kind": "fail",
                "actions": [["step", [0.0, 1e-3]]]})
     assert r["call"] == "fmi2DoStep" and r["status"] == DISCARD
-    assert "called before initialisation" in " ".join(r["messages"])
+    assert "fmi2DoStep: not allowed in state INSTANTIATED" in " ".join(r["messages"])
 
 
 def test_do_step_after_terminate_fails_cleanly(fmus):
@@ -394,7 +394,7 @@ def test_do_step_after_terminate_fails_cleanly(fmus):
                "actions": [["init", {}], ["step", [0.0, 1e-3]], ["terminate", None],
                            ["step", [1e-3, 1e-3]]]})
     assert r["call"] == "fmi2DoStep" and r["status"] == DISCARD
-    assert "called after fmi2Terminate" in " ".join(r["messages"])
+    assert "fmi2DoStep: not allowed in state TERMINATED" in " ".join(r["messages"])
 
 
 @pytest.mark.parametrize("name, param, value", [("Damped", "kz", 5000.0),

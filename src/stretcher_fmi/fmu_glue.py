@@ -301,29 +301,30 @@ class ComponentSlave(Fmi2Slave):
         return plan
 
     # the other types: pythonfmu's own getters/setters, after the state check
+    def _typed(self, call, fn, *args):
+        self._check(call)
+        try:
+            return fn(*args)
+        except Exception as exc:  # e.g. a parameter set after initialisation
+            self._fail(call, exc)
+
     def get_integer(self, vrs):
-        self._check("fmi2GetInteger")
-        return super().get_integer(vrs)
+        return self._typed("fmi2GetInteger", super().get_integer, vrs)
 
     def get_boolean(self, vrs):
-        self._check("fmi2GetBoolean")
-        return super().get_boolean(vrs)
+        return self._typed("fmi2GetBoolean", super().get_boolean, vrs)
 
     def get_string(self, vrs):
-        self._check("fmi2GetString")
-        return super().get_string(vrs)
+        return self._typed("fmi2GetString", super().get_string, vrs)
 
     def set_integer(self, vrs, values):
-        self._check("fmi2SetInteger")
-        return super().set_integer(vrs, values)
+        self._typed("fmi2SetInteger", super().set_integer, vrs, values)
 
     def set_boolean(self, vrs, values):
-        self._check("fmi2SetBoolean")
-        return super().set_boolean(vrs, values)
+        self._typed("fmi2SetBoolean", super().set_boolean, vrs, values)
 
     def set_string(self, vrs, values):
-        self._check("fmi2SetString")
-        return super().set_string(vrs, values)
+        self._typed("fmi2SetString", super().set_string, vrs, values)
 
     def _refresh_outputs(self):
         if self._setup_pending and self._state & (_I | _M):
