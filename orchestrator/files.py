@@ -69,15 +69,17 @@ def write_figure(path: Path, fig) -> Path:
     return out
 
 
-def make_folder(path: Path, label: str) -> Path:
-    """``mkdir -p path``; every failure is an InputError naming `label` (e.g. '--out X')."""
+def make_folder(path: Path, label: str, names: tuple[str, ...] = ()) -> Path:
+    """``mkdir -p path``; every failure is an InputError naming `label` (e.g. 'out X', with
+    names ('out',): the parameters the label names)."""
     try:
         Path(path).mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         raise InputError(f"{label}: not a folder (a file of that name, or one on its path, "
-                         f"exists)") from None
+                         f"exists)", names=names) from None
     except OSError as exc:
-        raise InputError(f"{label}: cannot create the folder: {exc.strerror or exc}") from None
+        raise InputError(f"{label}: cannot create the folder: {exc.strerror or exc}",
+                         names=names) from None
     return Path(path)
 
 
@@ -115,10 +117,11 @@ class ResultFolder:
                 holder = _pid_in(lock)
                 if holder is None and _age(lock) < 10.0:  # just created, pid not yet written
                     raise InputError(f"{self.path} is being written by another run; choose "
-                                     f"another --out or wait for it") from None
+                                     f"another out or wait for it", names=("out",)) from None
                 if holder is not None and holder != os.getpid() and _alive(holder):
                     raise InputError(f"{self.path} is being written by another run (process "
-                                     f"{holder}); choose another --out or wait for it") from None
+                                     f"{holder}); choose another out or wait for it",
+                                     names=("out",)) from None
                 lock.unlink(missing_ok=True)  # its holder is gone: a stale lock
                 continue
             except OSError as exc:
@@ -153,7 +156,7 @@ class ResultFolder:
             raise InputError(f"no free output folder name beside {base}")
         self._created = not self.path.exists()
         self._new_parents = [d for d in self.path.parents if not d.exists()]
-        return make_folder(self.path, f"--out {self.path}")
+        return make_folder(self.path, f"out {self.path}", names=("out",))
 
     def _clear_earlier_run(self) -> None:
         names = set(self.owned)

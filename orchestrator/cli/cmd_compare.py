@@ -5,8 +5,8 @@ from stretcher_fmi.errors import InputError, StretcherError
 
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_csv, write_json
-from .common import (add_output_arguments, add_scenario_arguments, isolator_fmu_from_args,
-                     scenario_from_args)
+from .common import (add_output_arguments, add_scenario_arguments, error_line,
+                     isolator_fmu_from_args, scenario_from_args)
 from .output import table
 
 
@@ -38,7 +38,7 @@ def _run_one(label, scenario, observers=()):
     try:
         return label, run(scenario, observers=observers), None
     except StretcherError as exc:
-        return label, None, exc.one_line()
+        return label, None, error_line(exc)
     except Exception as exc:  # a bug, not the user's input: still only this candidate's loss
         return label, None, " ".join(f"internal error: {type(exc).__name__}: {exc}".split())
 

@@ -155,3 +155,30 @@ class Progress:
 
     def close(self):
         self.bar.close()
+
+
+# library parameter name -> the flag that sets it: errors of the library name the parameter
+# (StretcherError.names), the CLI user reads the flag
+FLAGS = {
+    "step": "--step", "duration": "--duration", "speed_kmh": "--speed", "road": "--road",
+    "overrides": "--set", "variants": "--isolator", "input": "--input", "axis": "--axis",
+    "amplitude": "--amplitude", "record": "--record", "band": "--freqs", "psd": "--psd",
+    "height_mm": "--height", "length_m": "--length", "variables": "--var",
+    "variable": "--var", "objective": "--objective", "pop": "--pop", "gens": "--gens",
+    "seed": "--seed", "screen": "--screen", "max_static_mm": "--max-static-mm",
+    "resume": "--resume", "jobs": "--jobs", "scheduler": "--scheduler", "out": "--out",
+    "fs": "--fs", "time_column": "--time-column", "columns": "--column",
+}
+
+
+def error_line(exc) -> str:
+    """The one line of a library error as a CLI user reads it: each parameter it names
+    (``exc.names``, whole words not inside a quoted name, a path or a dotted name) as its
+    flag."""
+    import re
+    text = exc.one_line()
+    for name in getattr(exc, "names", ()):
+        flag = FLAGS.get(name)
+        if flag:
+            text = re.sub(rf"(?<![\w.'\"/-]){re.escape(name)}(?![\w'\"/]|\.\w)", flag, text)
+    return text

@@ -96,12 +96,14 @@ def _end_children() -> None:
 
 def _run_command(args, interrupt_exit_code) -> int:
     from stretcher_fmi.errors import MissingModuleError, StretcherError
+
+    from .common import error_line
     try:
         return int(args.func(args) or 0)
     except StretcherError as exc:
         if args.debug:  # the traceback, then the same line and exit code as without --debug
             traceback.print_exc()
-        print(f"stretcher-fmi {args.command}: error: {exc.one_line()}", file=sys.stderr)
+        print(f"stretcher-fmi {args.command}: error: {error_line(exc)}", file=sys.stderr)
         return exc.exit_code
     except ModuleNotFoundError as exc:
         top = (exc.name or "").split(".")[0]

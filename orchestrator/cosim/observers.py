@@ -68,8 +68,8 @@ class DivergenceGuard(Observer):
             value = Y[bad]
             what = "non-finite" if not math.isfinite(value) else f"runaway ({value:.3g})"
             raise DivergenceError(
-                f"{name} is {what}; the step {master.h:g} s may be too large "
-                f"for stability, try a smaller --step", component=inst.name, call="fmi2DoStep", time=t)
+                f"{name} is {what}; step {master.h:g} s may be too large for stability, try "
+                f"a smaller one", component=inst.name, call="fmi2DoStep", time=t, names=("step",))
 
 
 @dataclass

@@ -40,17 +40,20 @@ class Scenario:
     def check(self) -> None:
         for name, value in (("duration", self.duration), ("step", self.step)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise InputError(f"--{name} must be a positive number of seconds, got {value}")
+                raise InputError(f"{name} must be a positive number of seconds, got {value}", names=(name,))
         if self.speed_kmh is not None and not (math.isfinite(self.speed_kmh) and 1 <= self.speed_kmh <= 250):
-            raise InputError(f"--speed must be in [1, 250] km/h, got {self.speed_kmh:g}")
+            raise InputError(f"speed_kmh must be in [1, 250] km/h, got {self.speed_kmh:g}",
+                             names=("speed_kmh",))
         if self.step > 0.02:
-            raise InputError(f"--step {self.step:g} s is too large for stability of the wheel-hop "
-                             f"and limiter dynamics; use at most 0.02 s (default {DEFAULT_STEP:g})")
+            raise InputError(f"step {self.step:g} s is too large for stability of the wheel-hop "
+                             f"and limiter dynamics; use at most 0.02 s (default {DEFAULT_STEP:g})",
+                             names=("step",))
         if self.duration / self.step > 5e7:
-            raise InputError(f"--duration {self.duration:g} s at --step {self.step:g} s is more "
-                             f"than 5e7 steps")
+            raise InputError(f"duration {self.duration:g} s at step {self.step:g} s is more "
+                             f"than 5e7 steps", names=("duration", "step"))
         if self.duration < self.step:
-            raise InputError(f"--duration {self.duration:g} s is shorter than one --step {self.step:g} s")
+            raise InputError(f"duration {self.duration:g} s is shorter than one step {self.step:g} s",
+                             names=("duration", "step"))
         if self.record_interval is not None and self.record_interval < self.step:
             raise InputError("record interval must not be shorter than the step")
 
@@ -136,15 +139,16 @@ def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     _check_values(system, params, "the system's parameter set (.ssv)", typed=True)
     if "Road" in params:
         road = road_parameters(scenario.road, scenario.speed_kmh, scenario.duration)
-        _check_values(system, {"Road": road}, "--road/--speed/--duration")
+        _check_values(system, {"Road": road}, "road/speed_kmh/duration",
+                      names=("road", "speed_kmh", "duration"))
         params["Road"].update(road)
     foreign = user_fmu_paths(scenario)
     user: dict[str, dict] = {}
     for key, value in scenario.overrides.items():
         inst, _, pname = key.partition(".")
         if not pname or inst not in system.elements:
-            raise InputError(f"--set {key}: expected INSTANCE.PARAM with INSTANCE one of "
-                             f"{', '.join(system.elements)}")
+            raise InputError(f"overrides {key}: expected INSTANCE.PARAM with INSTANCE one of "
+                             f"{', '.join(system.elements)}", names=("overrides",))
         source = system.elements[inst].source
         if source in foreign:
             user.setdefault(inst, {})[pname] = _check_foreign(inst, foreign[source], pname, value)
@@ -174,7 +178,7 @@ def _check_foreign(inst: str, path: Path, name: str, value):
 _SSV_TYPES = {"real": (float, int), "integer": (int, float), "boolean": (bool, int), "string": (str,)}
 
 
-def _check_values(system, params, origin, typed=False):
+def _check_values(system, params, origin, typed=False, names=()):
     """Range-check values not given by --set like overrides (in place), so a bad .ssv value
     or option fails here, naming the parameter and its origin, not in an FMU's
     initialisation. typed: values carry their .ssv type, which must suit the parameter
@@ -194,7 +198,7 @@ def _check_values(system, params, origin, typed=False):
                                          f"{value!r} for a {kind} parameter")
                 values[name] = check_parameter(inst, source, name, value)
             except InputError as exc:
-                raise InputError(f"{exc.one_line()} (from {origin})") from None
+                raise InputError(f"{exc.one_line()} (from {origin})", names=names) from None
 
 
 _CHECKED: set = set()  # parameter sets already set up successfully (a study repeats them)

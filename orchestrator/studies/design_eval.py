@@ -268,13 +268,13 @@ def parse_var(text: str, isolator: str) -> DesignVar:
     lhs, sep, rng = text.partition("=")
     lo_s, sep2, hi_s = rng.partition(":")
     if not sep or not sep2:
-        raise InputError(f"--var '{text}': expected [INSTANCE.]PARAM[,PARAM...]=LO:HI")
+        raise InputError(names=("variable",), message=f"variable '{text}': expected [INSTANCE.]PARAM[,PARAM...]=LO:HI")
     try:
         lo, hi = float(lo_s), float(hi_s)
     except ValueError:
-        raise InputError(f"--var '{text}': bounds must be numbers") from None
+        raise InputError(names=("variable",), message=f"variable '{text}': bounds must be numbers") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise InputError(f"--var '{text}': need finite bounds with LO < HI")
+        raise InputError(names=("variable",), message=f"variable '{text}': need finite bounds with LO < HI")
     system = default_system(isolator)
     keys, kinds, inst = [], set(), "Isolator"
     for part in lhs.split(","):
@@ -288,25 +288,25 @@ def parse_var(text: str, isolator: str) -> DesignVar:
         if pname.startswith("-"):  # INSTANCE.-PARAM
             sign, pname = -sign, pname[1:]
         if inst not in system.elements:
-            raise InputError(f"--var '{text}': unknown instance '{inst}' (use "
+            raise InputError(names=("variable",), message=f"variable '{text}': unknown instance '{inst}' (use "
                              f"{', '.join(system.elements)})")
         cls = physics_class(system.elements[inst].source)
         try:
             spec = cls.parameter_spec(pname)
         except InputError:
-            raise InputError(f"--var '{text}': {inst} ({cls.NAME}) has no parameter "
+            raise InputError(names=("variable",), message=f"variable '{text}': {inst} ({cls.NAME}) has no parameter "
                              f"'{pname}' (see `stretcher-fmi params`)") from None
         if spec.kind == "string":
-            raise InputError(f"--var '{text}': '{pname}' is not numeric")
+            raise InputError(names=("variable",), message=f"variable '{text}': '{pname}' is not numeric")
         for v in (lo, hi):
-            spec.check(f"--var {text}: {inst}", sign * v)
+            spec.check(f"variable {text}: {inst}", sign * v)
         kinds.add(spec.kind)
         keys.append((f"{inst}.{pname}", sign))
     integer = bool(kinds & {"integer", "boolean"})
     if integer and kinds - {"integer", "boolean"}:
-        raise InputError(f"--var '{text}': mixes integer and real parameters")
+        raise InputError(names=("variable",), message=f"variable '{text}': mixes integer and real parameters")
     if integer and (lo != int(lo) or hi != int(hi)):
-        raise InputError(f"--var '{text}': integer parameters need integer bounds")
+        raise InputError(names=("variable",), message=f"variable '{text}': integer parameters need integer bounds")
     return DesignVar(text, tuple(keys), lo, hi, integer)
 
 
@@ -353,16 +353,16 @@ def parse_objectives(text: str) -> list[Objective]:
                 road = item[len(metric) + 1:] or None
                 break
         else:
-            raise InputError(f"--objective '{item}': unknown metric (use "
+            raise InputError(names=("objective",), message=f"objective '{item}': unknown metric (use "
                              f"{', '.join(METRICS)}, optionally -ROAD)")
         where = METRICS[metric][2]
         if road is not None and (where != "road" or road not in RANDOM_ROADS):
-            raise InputError(f"--objective '{item}': '{metric}' takes "
+            raise InputError(names=("objective",), message=f"objective '{item}': '{metric}' takes "
                              + ("a random road: gravel, asphalt, A..H" if where == "road"
                                 else "no road"))
         out.append(Objective(metric, road))
     if not out:
-        raise InputError("--objective: name at least one objective")
+        raise InputError("objective: name at least one objective", names=("objective",))
     if len({o.name for o in out}) != len(out):
-        raise InputError("--objective: an objective is named twice")
+        raise InputError("objective: an objective is named twice", names=("objective",))
     return out

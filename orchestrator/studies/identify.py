@@ -193,10 +193,11 @@ def _vehicle_vars(variables) -> list:
     for v in variables:
         for key, sign in v.keys:
             if not key.startswith("Vehicle.") or sign < 0 or v.integer:
-                raise InputError(f"identify: --var '{v.text}' must name real Vehicle "
-                                 f"parameters (e.g. Vehicle.sprung_mass=2000:3500)")
+                raise InputError(f"identify: variable '{v.text}' must name real Vehicle "
+                                 f"parameters (e.g. Vehicle.sprung_mass=2000:3500)", names=("variable",))
         if v.lo <= 0:
-            raise InputError(f"identify: --var '{v.text}' needs positive bounds (log search)")
+            raise InputError(f"identify: variable '{v.text}' needs positive bounds (log search)",
+                             names=("variable",))
     return variables
 
 

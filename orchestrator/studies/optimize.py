@@ -65,13 +65,16 @@ class OptimizeConfig:
 
     def __post_init__(self):
         if not self.variables:
-            raise InputError("name at least one design variable (--var)")
+            raise InputError("variables: name at least one design variable", names=("variables",))
         if self.pop < 2 or self.gens < 1:
-            raise InputError(f"--pop must be ≥ 2 and --gens ≥ 1, got {self.pop}, {self.gens}")
+            raise InputError(f"pop must be ≥ 2 and gens ≥ 1, got {self.pop}, {self.gens}",
+                             names=("pop", "gens"))
         if self.screen not in (None, "monolithic", "linear"):
-            raise InputError(f"--screen must be monolithic or linear, got {self.screen}")
+            raise InputError(f"screen must be monolithic or linear, got {self.screen}",
+                             names=("screen",))
         if not self.max_static_mm > 0:
-            raise InputError(f"--max-static-mm must be positive, got {self.max_static_mm}")
+            raise InputError(f"max_static_mm must be positive, got {self.max_static_mm}",
+                             names=("max_static_mm",))
         if not self.roads:
             named = tuple(dict.fromkeys(o.road for o in self.objectives if o.road))
             self.roads = named or ("gravel",)
@@ -193,19 +196,20 @@ def save_checkpoint(state: State, path: Path) -> None:
 def load_checkpoint(path: Path, config: OptimizeConfig) -> State:
     """Read and check a checkpoint, then replay its generations (module docstring)."""
     def bad(why):
-        return InputError(f"--resume: {path} is not a usable optimize checkpoint: {why}")
+        return InputError(f"resume: {path} is not a usable optimize checkpoint: {why}",
+                          names=("resume", "gens"))
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"--resume: cannot read checkpoint {path}: "
+        raise InputError(f"resume: cannot read checkpoint {path}: "
                          f"{type(exc).__name__}: {exc}") from None
     if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT:
         raise bad("not a checkpoint of stretcher-fmi optimize (JSON with its format tag)")
     if doc.get("version") != CHECKPOINT_VERSION:
         raise bad(f"version {doc.get('version')!r}, this version reads {CHECKPOINT_VERSION}")
     if doc.get("fingerprint") != _plain(config.fingerprint()):
-        raise InputError(f"--resume: {path} was written for another study (variables, "
-                         f"objectives, scenario, --pop or --seed differ)")
+        raise InputError(f"resume: {path} was written for another study (variables, "
+                         f"objectives, scenario, pop or seed differ)", names=("resume", "pop", "seed"))
     evaluations, generations = doc.get("evaluations"), doc.get("generations")
     if not (isinstance(evaluations, list) and all(isinstance(e, dict) and isinstance(e.get("design"), dict)
                                                   for e in evaluations)):
@@ -220,7 +224,7 @@ def load_checkpoint(path: Path, config: OptimizeConfig) -> State:
     index = {_key(r["design"]): k for k, r in enumerate(evaluations)}
     for n, ids in enumerate(generations):
         if not state.algorithm.has_next():
-            raise bad(f"it holds {len(generations)} generations, more than --gens {config.gens}")
+            raise bad(f"it holds {len(generations)} generations, more than gens {config.gens}")
         pop = state.algorithm.ask()
         asked = [index.get(_key(decode(config, x))) for x in pop.get("X")]
         if asked != ids:
@@ -250,7 +254,7 @@ def optimize(config: OptimizeConfig, executor, checkpoint: Path | None = None,
     """
     if resume:
         if checkpoint is None or not Path(checkpoint).exists():
-            raise InputError(f"--resume: no checkpoint file {checkpoint}")
+            raise InputError(f"resume: no checkpoint file {checkpoint}", names=("resume",))
         state = load_checkpoint(checkpoint, config)
     else:
         state = State(config, _algorithm(config))

@@ -74,32 +74,34 @@ class RigSpec:
     def check(self) -> None:
         self.variants = list(dict.fromkeys(check_variant(v) for v in self.variants))
         if not self.variants:
-            raise InputError("--isolator: name at least one variant")
+            raise InputError("variants: name at least one variant", names=("variants",))
         if self.input not in ("sine", "random"):
-            raise InputError(f"--input must be sine or random, got '{self.input}'")
+            raise InputError(f"input must be sine or random, got '{self.input}'", names=("input",))
         if self.axis not in ra.AXES:
-            raise InputError(f"--axis must be x, y or z, got '{self.axis}'")
+            raise InputError(f"axis must be x, y or z, got '{self.axis}'", names=("axis",))
         check_band(self.f1, self.f2, self.n if self.input == "sine" else None)
         for a in self.amplitudes:
             if a is not None and not (math.isfinite(a) and EXCITATION_FLOOR <= a <= AMP_MAX):
-                raise InputError(f"--amplitude must be in [{EXCITATION_FLOOR:g}, {AMP_MAX:g}] "
+                raise InputError(f"amplitude must be in [{EXCITATION_FLOOR:g}, {AMP_MAX:g}] "
                                  f"m/s² (a transmissibility against a floor motion below "
-                                 f"{EXCITATION_FLOOR:g} m/s² carries no information), got {a:g}")
+                                 f"{EXCITATION_FLOOR:g} m/s² carries no information), got {a:g}",
+                                 names=("amplitude",))
         if not (math.isfinite(self.step) and 0 < self.step <= 0.02):
-            raise InputError(f"--step must be in (0, 0.02] s, got {self.step:g}")
+            raise InputError(f"step must be in (0, 0.02] s, got {self.step:g}", names=("step",))
         if self.input == "random" and not (4.0 / self.f1 <= self.record <= 3600.0):
-            raise InputError(f"--record must be in [{4.0 / self.f1:g}, 3600] s (at least 4 "
-                             f"periods of F1 = {self.f1:g} Hz), got {self.record:g}")
+            raise InputError(f"record must be in [{4.0 / self.f1:g}, 3600] s (at least 4 "
+                             f"periods of F1 = {self.f1:g} Hz), got {self.record:g}", names=("record",))
 
 
 def check_band(f1: float, f2: float, n: int | None) -> None:
     for name, f in (("F1", f1), ("F2", f2)):
         if not (math.isfinite(f) and F_MIN <= f <= F_MAX):
-            raise InputError(f"--freqs {name} = {f:g} Hz is outside [{F_MIN:g}, {F_MAX:g}] Hz")
+            raise InputError(f"band {name} = {f:g} Hz is outside [{F_MIN:g}, {F_MAX:g}] Hz",
+                             names=("band",))
     if not f2 > f1:
-        raise InputError(f"--freqs needs F1 < F2, got F1 = {f1:g} Hz, F2 = {f2:g} Hz")
+        raise InputError(f"band needs F1 < F2, got F1 = {f1:g} Hz, F2 = {f2:g} Hz", names=("band",))
     if n is not None and not 2 <= n <= 200:
-        raise InputError(f"--freqs N must be in [2, 200], got {n}")
+        raise InputError(f"band N must be in [2, 200], got {n}", names=("band",))
 
 
 def parse_freqs(text: str) -> tuple[float, float, int]:
@@ -111,7 +113,8 @@ def parse_freqs(text: str) -> tuple[float, float, int]:
         if len(parts) > 3:
             raise ValueError
     except (ValueError, IndexError):
-        raise InputError(f"--freqs '{text}': expected F1:F2:N, e.g. 0.5:20:20") from None
+        raise InputError(f"band '{text}': expected F1:F2:N, e.g. 0.5:20:20",
+                         names=("band",)) from None
     check_band(f1, f2, n)
     return f1, f2, n
 
@@ -186,10 +189,11 @@ def random_psd(spec: RigSpec, amplitude, n_grid: int = 2000):
         try:
             f0, g0 = read_psd_csv(what)
         except StretcherError as exc:
-            raise InputError(f"--psd {what}: {exc.one_line()}") from None
+            raise InputError(f"psd {what}: {exc.one_line()}", names=("psd",)) from None
         g = np.interp(f, f0, g0, left=0.0, right=0.0)
     if not np.trapezoid(g, f) > 0:
-        raise InputError(f"--psd {spec.psd}: no power between {spec.f1:g} and {spec.f2:g} Hz")
+        raise InputError(f"psd {spec.psd}: no power between {spec.f1:g} and {spec.f2:g} Hz",
+                         names=("psd",))
     if amplitude is not None:
         g = g * amplitude ** 2 / np.trapezoid(g, f)
     # exact zeros just outside the band, so the Rig's interpolation stays in it
@@ -294,7 +298,7 @@ def seat_spectrum(spec: RigSpec):
     try:
         f, g = read_psd_csv(what)
     except StretcherError as exc:
-        raise InputError(f"--psd {what}: {exc.one_line()}") from None
+        raise InputError(f"psd {what}: {exc.one_line()}", names=("psd",)) from None
     return f, g, f"file {what}"
 
 

@@ -347,6 +347,6 @@ def parse_psd_spec(spec: str):
     if spec.startswith("floor-of:"):
         road = spec.split(":", 1)[1].strip()
         if not road:
-            raise InputError("--psd floor-of: needs a road, e.g. floor-of:gravel")
+            raise InputError("psd floor-of: needs a road, e.g. floor-of:gravel", names=("psd",))
         return "floor", road
     return "file", spec

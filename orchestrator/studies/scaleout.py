@@ -142,12 +142,13 @@ class DaskExecutor(SerialExecutor):
         try:
             from distributed import Client
         except ImportError:
-            raise MissingModuleError("distributed", "--scheduler") from None
+            raise MissingModuleError("distributed", "scheduler") from None
         self._own = False
         try:
             self.client = address if hasattr(address, "submit") else Client(address, timeout="20s")
         except OSError as exc:
-            raise InputError(f"--scheduler {address}: cannot connect ({exc})") from None
+            raise InputError(f"scheduler {address}: cannot connect ({exc})",
+                             names=("scheduler",)) from None
         self.address = getattr(self.client, "scheduler", None) and self.client.scheduler.address
         self._own = not hasattr(address, "submit")
         self._blobs = None
@@ -187,7 +188,7 @@ def make_executor(jobs: int = 1, scheduler=None, fmu_paths: dict | None = None):
     if scheduler:
         return DaskExecutor(scheduler, fmu_paths)
     if jobs is None or jobs < 1:
-        raise InputError(f"--jobs must be at least 1, got {jobs}")
+        raise InputError(f"jobs must be at least 1, got {jobs}", names=("jobs",))
     if jobs == 1:
         return SerialExecutor(fmu_paths)
     return PoolExecutor(jobs, fmu_paths)

@@ -169,7 +169,7 @@ class LinearChain:
         from stretcher_fmi.monolithic import CoupledSystem
         if isolator in NOT_LINEARISABLE:
             raise InputError(f"the linear screen cannot represent {isolator} (its law has no "
-                             f"tangent at rest); use --screen monolithic")
+                             f"tangent at rest); use screen monolithic", names=("screen",))
         p = {k: dict(v) for k, v in params.items()}
         p["Road"] = {"road_type": 4, "duration": 1.0}  # the road enters as samples only
         cs = CoupledSystem(p, isolator)

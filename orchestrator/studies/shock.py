@@ -64,7 +64,7 @@ class ShockSpec:
 
     def check(self) -> None:
         if not self.variants:
-            raise InputError("--isolator: name at least one variant")
+            raise InputError("variants: name at least one variant", names=("variants",))
         self.variants = list(dict.fromkeys(check_variant(v) for v in self.variants))
         if self.profile not in PROFILES:
             raise InputError(f"unknown profile '{self.profile}' (use bump or pit)")
@@ -73,13 +73,16 @@ class ShockSpec:
         if self.base not in BASES:
             raise InputError(f"unknown base '{self.base}' (use vehicle or table)")
         if not (math.isfinite(self.height_mm) and 0.0 < self.height_mm <= 500.0):
-            raise InputError(f"--height must be in (0, 500] mm, got {self.height_mm:g}")
-        for name, value, lo, hi, unit in (("--length", self.length_m, 0.01, 50.0, "m"),
-                                          ("--speed", self.speed_kmh, 1.0, 250.0, "km/h")):
+            raise InputError(f"height_mm must be in (0, 500] mm, got {self.height_mm:g}",
+                             names=("height_mm",))
+        for name, value, lo, hi, unit in (("length_m", self.length_m, 0.01, 50.0, "m"),
+                                          ("speed_kmh", self.speed_kmh, 1.0, 250.0, "km/h")):
             if not (math.isfinite(value) and lo <= value <= hi):
-                raise InputError(f"{name} must be in [{lo:g}, {hi:g}] {unit}, got {value:g}")
+                raise InputError(f"{name} must be in [{lo:g}, {hi:g}] {unit}, got {value:g}",
+                                 names=(name,))
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
-            raise InputError(f"--duration must be a positive number of seconds, got {self.duration:g}")
+            raise InputError(f"duration must be a positive number of seconds, got {self.duration:g}",
+                             names=("duration",))
 
     @property
     def v(self) -> float:

@@ -7,9 +7,14 @@ from __future__ import annotations
 
 
 class StretcherError(Exception):
-    """Base class: every error of this package renders as one line."""
+    """Base class: every error of this package renders as one line.
+
+    ``names``: the parameters the message names, as the library calls them (e.g. "step");
+    a front end that sets them under other names (the CLI's --step) substitutes its own.
+    """
 
     exit_code = 1
+    names: tuple[str, ...] = ()
 
     def one_line(self) -> str:
         return " ".join(str(self).split())
@@ -20,8 +25,9 @@ class InputError(StretcherError, ValueError):
 
     exit_code = 2
 
-    def __init__(self, message: str, *, source: str | None = None):
+    def __init__(self, message: str, *, source: str | None = None, names: tuple[str, ...] = ()):
         self.source = source
+        self.names = tuple(names)
         super().__init__(f"{source}: {message}" if source else message)
 
 
@@ -38,7 +44,8 @@ class MissingModuleError(InputError):
         how = (f'pip install "stretcher-fmi[{extra}]"' if extra else
                "a dependency of stretcher-fmi; reinstall it: pip install stretcher-fmi")
         what = f"{needed_for} needs" if needed_for else "missing"
-        super().__init__(f"{what} the Python module '{self.module}' ({how})")
+        super().__init__(f"{what} the Python module '{self.module}' ({how})",
+                         names=(needed_for,) if needed_for else ())
 
 
 class ParameterError(InputError):
@@ -57,8 +64,9 @@ class SimulationError(StretcherError, RuntimeError):
 
     def __init__(self, message: str, *, component: str | None = None,
                  call: str | None = None, time: float | None = None,
-                 status: str | None = None):
+                 status: str | None = None, names: tuple[str, ...] = ()):
         self.component, self.call, self.time, self.status = component, call, time, status
+        self.names = tuple(names)
         where = []
         if component:
             where.append(component)

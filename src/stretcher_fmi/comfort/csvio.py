@@ -49,8 +49,8 @@ class SignalTable:
         return self.n_samples / self.fs
 
 
-def _fail(path, message):
-    raise InputError(message, source=str(path))
+def _fail(path, message, names=()):
+    raise InputError(message, source=str(path), names=names)
 
 
 def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
@@ -134,7 +134,8 @@ def _sample_rate_from_time(path, rows, t: np.ndarray, name: str) -> float:
     if np.any(dev):
         i = int(np.flatnonzero(dev)[0])
         _fail(path, f"line {rows[i + 1][0]}, column {name!r}: irregular sampling, step "
-                    f"{dt[i]:.6g} s against a median of {med:.6g} s (resample, or give --fs)")
+                    f"{dt[i]:.6g} s against a median of {med:.6g} s (resample, or give fs)",
+              names=("fs",))
     return (t.size - 1) / (t[-1] - t[0])
 
 
@@ -170,8 +171,8 @@ def read_signal_csv(path, columns=None, fs: float | None = None,
             _fail(path, f"is a frequency-domain table (column {freq[0]!r}), not a record "
                         "sampled in time: evaluate weights acceleration time histories")
         if tname is None:
-            _fail(path, "no time column (name one with --time-column, or give --fs); "
-                        f"columns: {', '.join(header)}")
+            _fail(path, "no time column (name one with time_column, or give fs); "
+                        f"columns: {', '.join(header)}", names=("time_column", "fs"))
         if tname not in header:
             _fail(path, f"no time column {tname!r}; columns: {', '.join(header)}")
 

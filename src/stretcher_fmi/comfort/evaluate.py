@@ -90,7 +90,7 @@ def default_weighting(name: str, posture: str = "recumbent") -> str:
     parsed = parse_channel(name)
     if parsed is None:
         raise InputError(f"cannot infer a weighting for column {name!r}: "
-                         f"give it as --column {name}=Wk (or Wd, Wj ...)")
+                         f"give it as columns {name}=Wk (or Wd, Wj ...)", names=("columns",))
     if parsed[0].startswith("head"):
         return "Wj"
     return "Wk" if parsed[1] == "z" else "Wd"
