@@ -46,7 +46,23 @@ _MODEL_DESCRIPTIONS: dict[str, object] = {}
 
 def model_description(fmu_path: Path):
     """fmpy's model description of an FMU (cached); a file that is no FMU or whose
-    modelDescription fmpy refuses (e.g. an undefined unit) is bad input in one line."""
+    modelDescription fmpy refuses (e.g. an undefined unit) is bad input in one line.
+
+    Parameters
+    ----------
+    fmu_path : Path
+        The .fmu file.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+        Read once per path and process.
+
+    Raises
+    ------
+    InputError
+        Not a readable FMU, or a modelDescription.xml fmpy refuses.
+    """
     import zipfile
     from fmpy import read_model_description
     key = str(fmu_path)
@@ -64,7 +80,18 @@ def model_description(fmu_path: Path):
 def output_dependencies(md) -> dict[str, set[str]]:
     """Output name -> the variables it depends on directly. FMI 2.0: an output listed
     without a `dependencies` attribute (pythonfmu writes none) depends on every input, and
-    so does an output missing from <ModelStructure><Outputs>."""
+    so does an output missing from <ModelStructure><Outputs>.
+
+    Parameters
+    ----------
+    md : fmpy ModelDescription
+        From `model_description`.
+
+    Returns
+    -------
+    dict of str to set of str
+        For every output, the names of the variables it depends on directly.
+    """
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     listed = {u.variable.name: (set(inputs) if u.dependencies is None
                                 else {d.name for d in u.dependencies}) for u in md.outputs}
@@ -73,7 +100,16 @@ def output_dependencies(md) -> dict[str, set[str]]:
 
 
 def unit_of(variable) -> str:
-    """The unit of a Real variable: its own or its declared type's ('' if none)."""
+    """The unit of a Real variable: its own or its declared type's ('' if none).
+
+    Parameters
+    ----------
+    variable : fmpy ScalarVariable
+
+    Returns
+    -------
+    str
+    """
     unit = getattr(variable, "unit", None)
     if not unit and getattr(variable, "declaredType", None) is not None:
         unit = getattr(variable.declaredType, "unit", None)
@@ -165,23 +201,54 @@ class LogRouter:
     _callback = None  # the process-wide ctypes logger, created once
 
     def __init__(self, keep: int = 20):
+        """Parameters
+        ----------
+        keep : int
+            Messages kept per instance (the newest).
+        """
         self.keep = keep
         self.boxes: dict[str, list[str]] = {}
         self.key = id(self)
         LogRouter._live[self.key] = self
 
     def mailbox(self, name: str) -> list[str]:
-        """An empty message list for instance ``name`` (replacing an earlier one)."""
+        """An empty message list for instance ``name`` (replacing an earlier one).
+
+        Parameters
+        ----------
+        name : str
+            The instance name the FMU logs with.
+
+        Returns
+        -------
+        list of str
+            Filled with that instance's messages as they arrive.
+        """
         box = self.boxes[name] = []
         return box
 
     def deliver(self, instance: str, message: str) -> None:
+        """Append one message to the mailbox of ``instance``, keeping the newest ``keep``.
+
+        Parameters
+        ----------
+        instance : str
+            The instance name the FMU logged with.
+        message : str
+        """
         box = self.boxes.setdefault(instance, [])
         box.append(message)
         del box[:-self.keep]
 
     def callbacks(self):
-        """fmi2CallbackFunctions for one instance, routed here (keep them alive with it)."""
+        """fmi2CallbackFunctions for one instance, routed here (keep them alive with it).
+
+        Returns
+        -------
+        fmpy.fmi2.fmi2CallbackFunctions
+            Logger (through fmpy's proxy where present), calloc/free, and this router's key
+            as componentEnvironment.
+        """
         from fmpy import calloc, free
         from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
@@ -256,7 +323,21 @@ class FmuInstance:
     def configure(self, in_names: list[str], out_names: list[str], out_buf=None) -> None:
         """Set the connected inputs and requested outputs (each in value-reference order).
 
-        out_buf: a float64 view to use as the output buffer (the master's Y block)."""
+        Parameters
+        ----------
+        in_names : list of str
+            The inputs the master sets.
+        out_names : list of str
+            The outputs it reads.
+        out_buf : numpy.ndarray, optional
+            A float64 view to use as the output buffer (the master's Y block); a new array if
+            not given.
+
+        Raises
+        ------
+        InputError
+            A name that is no variable of the FMU.
+        """
         for n in list(in_names) + list(out_names):
             if n not in self.variables:
                 raise InputError(f"{self.name} ({self.path.stem}) has no variable '{n}'")
@@ -279,7 +360,17 @@ class FmuInstance:
 
     def set_pull(self, take, idx, scale) -> None:
         """How `pull` fills the inputs: ``take(idx, out=in_buf)`` (the master's Y.take),
-        then each (view of the input buffer, factor) scaled in place (Master._plan_pull)."""
+        then each (view of the input buffer, factor) scaled in place (Master._plan_pull).
+
+        Parameters
+        ----------
+        take : callable
+            ``Y.take`` of the master's output vector.
+        idx : numpy.ndarray of intp
+            Position in Y of each input, in input order.
+        scale : list of (numpy.ndarray, float)
+            Views of the input buffer and the factor other than 1 each is multiplied by.
+        """
         self._take = (take, idx)
         self._scale = list(scale)
 
@@ -300,6 +391,13 @@ class FmuInstance:
             get_outputs=partial(self._get_real, *self._get_args) if self._n_out else None)
 
     def set_input_buffer(self, buf) -> None:
+        """Use ``buf`` as the input buffer (e.g. a view of the master's Y: no copy at all).
+
+        Parameters
+        ----------
+        buf : numpy.ndarray
+            float64, one value per connected input.
+        """
         self.in_buf = buf
         self._in_ptr = buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         self._set_args = (self._c_arg, self.in_vr, ctypes.c_size_t(self._n_in), self._in_ptr)
@@ -316,24 +414,59 @@ class FmuInstance:
                     np.multiply(view, fac, out=view)
 
     def set_inputs(self, t: float) -> None:
+        """fmi2SetReal of every connected input from the input buffer.
+
+        Parameters
+        ----------
+        t : float
+            Current time (s), for the error message.
+        """
         if self._n_in:
             status = self._set_real(*self._set_args)
             if status > 1:
                 self.raise_status("fmi2SetReal", status, t)
 
     def get_outputs(self, t: float) -> None:
+        """fmi2GetReal of every requested output into the output buffer.
+
+        Parameters
+        ----------
+        t : float
+            Current time (s), for the error message.
+        """
         if self._n_out:
             status = self._get_real(*self._get_args)
             if status > 1:
                 self.raise_status("fmi2GetReal", status, t)
 
     def do_step(self, t: float, h: float) -> None:
+        """fmi2DoStep from t over h.
+
+        Parameters
+        ----------
+        t : float
+            Current communication point (s).
+        h : float
+            Communication step (s).
+        """
         status = self._do_step(self._c, t, h, 1)
         if status > 1:
             self.raise_status("fmi2DoStep", status, t)
 
     # ---- lifecycle --------------------------------------------------------------------
     def set_parameters(self, values: dict) -> None:
+        """Set parameter (or input start) values by name, each with the setter of its type.
+
+        Parameters
+        ----------
+        values : dict of str to value
+            Converted to the variable's FMI type (Real, Integer, Boolean, String).
+
+        Raises
+        ------
+        InputError
+            An unknown parameter, or a value that does not convert.
+        """
         for name, value in values.items():
             var = self.variables.get(name)
             if var is None or var.causality not in ("parameter", "input"):
@@ -353,6 +486,15 @@ class FmuInstance:
             self._call(f"fmi2Set{var.type}", lambda: setter([var.valueReference], [conv]))
 
     def enter_initialization(self, start: float, stop: float | None) -> None:
+        """fmi2SetupExperiment and fmi2EnterInitializationMode.
+
+        Parameters
+        ----------
+        start : float
+            Start time (s).
+        stop : float or None
+            Stop time (s), if defined.
+        """
         self._call("fmi2SetupExperiment", lambda: self.slave.setupExperiment(startTime=start, stopTime=stop))
         self._call("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
 
@@ -388,7 +530,17 @@ class FmuInstance:
 
     def raise_status(self, call: str, status: int, t: float | None) -> None:
         """Raise the SimulationError of a failed call (status > FMI2_WARNING), with the
-        FMU's last message."""
+        FMU's last message.
+
+        Parameters
+        ----------
+        call : str
+            The FMI function, e.g. "fmi2DoStep".
+        status : int
+            The fmi2Status it returned.
+        t : float or None
+            Time of the call (s).
+        """
         detail = self._last_message() or "no message from the FMU"
         raise SimulationError(detail, component=self.name, call=call, time=t,
                               status=_STATUS[status] if status < len(_STATUS) else str(status))
@@ -402,7 +554,17 @@ class FmuInstance:
 
 # ---- algorithms ---------------------------------------------------------------------------
 def exchange_plan(instances: list[FmuInstance]) -> list[tuple]:
-    """(instance, its FastCalls) per instance, for `exchange`."""
+    """(instance, its FastCalls) per instance, for `exchange`.
+
+    Parameters
+    ----------
+    instances : list of FmuInstance
+        In evaluation order; configured and wired.
+
+    Returns
+    -------
+    list of (FmuInstance, FastCalls)
+    """
     return [(inst, inst.fast_calls()) for inst in instances]
 
 
@@ -439,7 +601,13 @@ class GaussSeidel:
     name = "gauss-seidel"
 
     def prepare(self, m: "Master") -> None:
-        """Flatten the step order of master ``m`` (after its initialisation)."""
+        """Flatten the step order of master ``m`` (after its initialisation).
+
+        Parameters
+        ----------
+        m : Master
+            Wired and initialised.
+        """
         src = exchange_plan(m.sources)
         self._pre = [(inst, f.pull, f.set_inputs) for inst, f in src if f.set_inputs is not None]
         self._steps = [(inst, inst.fast_calls().do_step) for inst in m.instances]
@@ -447,7 +615,16 @@ class GaussSeidel:
         self._feed = exchange_plan(m.feedthrough)
 
     def step(self, m: "Master", t: float, h: float) -> None:
-        """One communication step from t to t + h (s)."""
+        """One communication step from t to t + h.
+
+        Parameters
+        ----------
+        m : Master
+        t : float
+            Communication point (s).
+        h : float
+            Communication step (s).
+        """
         t1 = t + h
         for inst, pull, set_inputs in self._pre:
             if pull is not None:
@@ -472,7 +649,13 @@ class Jacobi:
     name = "jacobi"
 
     def prepare(self, m: "Master") -> None:
-        """Each instance's FastCalls, in the master's order."""
+        """Each instance's FastCalls, in the master's order.
+
+        Parameters
+        ----------
+        m : Master
+            Wired and initialised.
+        """
         plan = exchange_plan(m.instances)
         self._pull = [f.pull for _, f in plan if f.pull is not None]
         self._set = [(inst, f.set_inputs) for inst, f in plan if f.set_inputs is not None]
@@ -480,7 +663,16 @@ class Jacobi:
         self._get = [(inst, f.get_outputs) for inst, f in plan if f.get_outputs is not None]
 
     def step(self, m: "Master", t: float, h: float) -> None:
-        """One communication step from t to t + h (s)."""
+        """One communication step from t to t + h.
+
+        Parameters
+        ----------
+        m : Master
+        t : float
+            Communication point (s).
+        h : float
+            Communication step (s).
+        """
         for pull in self._pull:
             pull()
         for inst, set_inputs in self._set:
@@ -506,6 +698,22 @@ class Master:
     """Instantiates a System, initialises it to a consistent start and steps it."""
 
     def __init__(self, system: System, fmu_paths: dict[str, Path], algorithm: str = "gauss-seidel"):
+        """Instantiate every element of the system (freed again if one fails).
+
+        Parameters
+        ----------
+        system : System
+            Elements and connections.
+        fmu_paths : dict of str to Path
+            The FMU of each element source.
+        algorithm : str
+            "gauss-seidel" or "jacobi".
+
+        Raises
+        ------
+        InputError
+            An unknown algorithm or an element without an FMU.
+        """
         if algorithm not in ALGORITHMS:
             raise InputError(f"unknown algorithm '{algorithm}' (use {' or '.join(ALGORITHMS)})")
         self.system = system
@@ -526,7 +734,18 @@ class Master:
         self.extra_outputs: dict[str, list[str]] = {}
 
     def request(self, label: str) -> None:
-        """Make `Instance.variable` available in the output buffers (for observers)."""
+        """Make `Instance.variable` available in the output buffers (for observers).
+
+        Parameters
+        ----------
+        label : str
+            "Instance.variable".
+
+        Raises
+        ------
+        InputError
+            An unknown instance or variable.
+        """
         name, _, var = label.partition(".")
         if name not in self.by_name:
             raise InputError(f"unknown component '{name}' in signal '{label}'")
@@ -626,6 +845,29 @@ class Master:
         self.feedthrough = ordered
 
     def initialize(self, start: float, stop: float, h: float, parameters: dict[str, dict]) -> None:
+        """Wire the instances, set the parameters and initialise to a consistent start.
+
+        In initialisation mode the values are propagated n + 1 times (n instances) through the
+        evaluation order, so every input equals its source's output at t = start before
+        fmi2ExitInitializationMode; after it the sources give their outputs and the
+        direct-feedthrough FMUs are evaluated once more, then the algorithm prepares its step.
+
+        Parameters
+        ----------
+        start, stop : float
+            Start and stop time (s).
+        h : float
+            Communication step (s), positive and finite.
+        parameters : dict of str to dict
+            Parameter values per instance name.
+
+        Raises
+        ------
+        InputError
+            A bad step, a bad connection, an algebraic loop or a bad parameter.
+        SimulationError
+            An FMU refuses its initialisation.
+        """
         if not (h > 0 and math.isfinite(h)):
             raise InputError(f"step must be a positive number of seconds, got {h}")
         self.start_time, self.stop_time, self.h = float(start), float(stop), float(h)
@@ -645,6 +887,22 @@ class Master:
         self.algorithm.prepare(self)
 
     def run(self, observers: list[Observer] = (), progress=None) -> None:
+        """Step from start to stop at t_k = start + k·h (never by adding h).
+
+        Parameters
+        ----------
+        observers : list of Observer
+            Started, sampled after every step k (in order) and finished.
+        progress : callable, optional
+            ``progress(k, n_steps)``, called about 100 times.
+
+        Raises
+        ------
+        InputError
+            The duration is shorter than one step.
+        SimulationError
+            A failed FMI call (or an observer's, e.g. DivergenceError).
+        """
         n_steps = int(round((self.stop_time - self.start_time) / self.h))
         if n_steps < 1:
             raise InputError(f"duration {self.stop_time - self.start_time:g} s is shorter than one step {self.h:g} s")

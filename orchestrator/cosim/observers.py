@@ -22,13 +22,34 @@ class Observer:
     """Base observer: every hook does nothing unless overridden."""
 
     def start(self, master: "Master") -> None:
-        """Once, after initialisation, before the first step."""
+        """Once, after initialisation, before the first step.
+
+        Parameters
+        ----------
+        master : Master
+            The running master (its Y holds every connected output).
+        """
 
     def sample(self, k: int, t: float, master: "Master") -> None:
-        """After step k (t = start + k·h)."""
+        """After step k (t = start + k·h).
+
+        Parameters
+        ----------
+        k : int
+            Step index (1 for the first step).
+        t : float
+            Time after step k (s).
+        master : Master
+        """
 
     def finish(self, master: "Master") -> None:
-        """Once, after the last step."""
+        """Once, after the last step.
+
+        Parameters
+        ----------
+        master : Master
+            The running master (its Y holds every connected output).
+        """
 
 
 _POSITION = re.compile(r"^((mount|top|base)\d+_[xyz]|defl\d+_[xyz]|wheel_\w+_z|body_z|deck_z)$")
@@ -41,9 +62,26 @@ class DivergenceGuard(Observer):
     preallocated buffers); only a failing check looks for the signal to name."""
 
     def __init__(self, every: int = 10, position_limit: float = 2.0, value_limit: float = 1e7):
+        """Parameters
+        ----------
+        every : int
+            Check every `every` steps.
+        position_limit : float
+            Bound on the magnitude of position-like outputs (m): mount, top, base, deflection,
+            wheel, body and deck positions.
+        value_limit : float
+            Bound on the magnitude of every other output.
+        """
         self.every, self.position_limit, self.value_limit = every, position_limit, value_limit
 
     def start(self, master):
+        """Per-output bounds and buffers for the master's Y.
+
+        Parameters
+        ----------
+        master : Master
+            The running master (its Y holds every connected output).
+        """
         lim = np.full(master.Y.shape, self.value_limit)
         self._names = [""] * len(master.Y)
         for inst in master.instances:
@@ -57,6 +95,21 @@ class DivergenceGuard(Observer):
         self._ok = np.empty(lim.shape, dtype=bool)
 
     def sample(self, k, t, master):
+        """Check every output against its bound, every `every` steps.
+
+        Parameters
+        ----------
+        k : int
+            Step index (1 for the first step).
+        t : float
+            Time after step k (s).
+        master : Master
+
+        Raises
+        ------
+        DivergenceError
+            Naming the first signal that is non-finite or beyond its bound.
+        """
         if k % self.every:
             return
         Y = master.Y
@@ -79,6 +132,11 @@ class Signal:
 
     @property
     def label(self) -> str:
+        """Returns
+        -------
+        str
+            "instance.variable".
+        """
         return f"{self.instance}.{self.variable}"
 
 
@@ -95,12 +153,35 @@ class Recorder(Observer):
 
     def __init__(self, signals: list[str], interval: float | None = None, chunk: int = 8192,
                  spill: bool | str = "auto", spill_bytes: float = 64e6, spill_dir=None):
+        """Parameters
+        ----------
+        signals : list of str
+            "Instance.variable" labels, requested from the master before its initialisation.
+        interval : float, optional
+            Sampling interval (s), a multiple of the step; None: every step.
+        chunk : int
+            Rows per preallocated block.
+        spill : bool or "auto"
+            Stream full chunks to a temporary file (True), never (False), or when the recording
+            would exceed `spill_bytes` ("auto").
+        spill_bytes : float
+            Size (bytes) above which "auto" spills.
+        spill_dir : str or Path, optional
+            Folder of the temporary file (default: the system's).
+        """
         self.signals = [Signal(*s.split(".", 1)) for s in signals]
         self.interval = interval
         self.chunk = chunk
         self.spill, self.spill_bytes, self.spill_dir = spill, spill_bytes, spill_dir
 
     def start(self, master):
+        """Allocate the rows and record the initial point (k = 0).
+
+        Parameters
+        ----------
+        master : Master
+            The running master (its Y holds every connected output).
+        """
         h = master.h
         self.every = max(1, int(round((self.interval or h) / h)))
         self._idx = np.array([master.y_offset[s.instance] + master.by_name[s.instance].out_index[s.variable]
@@ -130,6 +211,18 @@ class Recorder(Observer):
         return mm
 
     def sample(self, k, t, master, force=False):
+        """Record one row every `every` steps.
+
+        Parameters
+        ----------
+        k : int
+            Step index (1 for the first step).
+        t : float
+            Time after step k (s).
+        master : Master
+        force : bool
+            Record this step even if it is not a sampling step.
+        """
         if k % self.every and not force:
             return
         n = self._n
@@ -147,11 +240,24 @@ class Recorder(Observer):
         self._n = 0
 
     def finish(self, master):
+        """Write the last chunk (when spilling).
+
+        Parameters
+        ----------
+        master : Master
+            The running master (its Y holds every connected output).
+        """
         if self._disk is not None and self._n:
             self._flush()
             self._disk.flush()
 
     def data(self) -> np.ndarray:
+        """Returns
+        -------
+        numpy.ndarray
+            (samples, 1 + signals): time, then each signal; a read-only view of the disk
+            copy when spilled.
+        """
         ncol = len(self.signals) + 1
         if not hasattr(self, "_cur"):
             return np.empty((0, ncol))
@@ -165,4 +271,9 @@ class Recorder(Observer):
 
     @property
     def columns(self) -> list[str]:
+        """Returns
+        -------
+        list of str
+            "time", then the signal labels (the columns of `data`).
+        """
         return ["time"] + [s.label for s in self.signals]

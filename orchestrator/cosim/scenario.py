@@ -38,6 +38,15 @@ class Scenario:
     vehicle: str = "Vehicle"
 
     def check(self) -> None:
+        """Check the run settings before any work.
+
+        Raises
+        ------
+        InputError
+            Naming the parameter: duration or step not positive, speed_kmh outside [1, 250],
+            step > 0.02 s, more than 5e7 steps, duration shorter than one step, a record
+            interval shorter than the step.
+        """
         for name, value in (("duration", self.duration), ("step", self.step)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name} must be a positive number of seconds, got {value}", names=(name,))
@@ -59,6 +68,27 @@ class Scenario:
 
 
 def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict:
+    """The Road's parameters for a road preset or a road CSV.
+
+    Parameters
+    ----------
+    road : str
+        A preset name (gravel, asphalt, A..H, ...) or "csv:PATH".
+    speed_kmh : float or None
+        Driving speed; None keeps the preset's.
+    duration : float
+        Run duration (s).
+
+    Returns
+    -------
+    dict
+        Road parameter name -> value.
+
+    Raises
+    ------
+    InputError
+        An unknown preset, or a CSV path that is missing or a folder.
+    """
     from stretcher_fmi.road import road_preset
     if road.startswith("csv:"):
         path = Path(road[4:]).expanduser()
@@ -80,7 +110,16 @@ def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict
 
 def load_system(scenario: Scenario) -> System:
     """The scenario's system: the default chain, or an .ssp, with the isolator variant (or
-    a user's isolator FMU, checked against the contract) in the Isolator slot."""
+    a user's isolator FMU, checked against the contract) in the Isolator slot.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    System
+    """
     fmu = user_fmu(scenario.isolator)
     if fmu is not None:
         _warn_once(require_isolator_fmu(fmu))
@@ -112,7 +151,16 @@ def _fmu_ports(path: Path) -> tuple[set, set]:
 
 def user_fmu_paths(scenario: Scenario) -> dict[str, Path]:
     """Source name -> FMU of the user's components: the isolator FMU the scenario names and
-    the FMUs of its .ssp that are none of ours."""
+    the FMUs of its .ssp that are none of ours.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    dict of str to Path
+    """
     from .components import physics_class
     out = {}
     if scenario.system_file:
@@ -126,6 +174,19 @@ def user_fmu_paths(scenario: Scenario) -> dict[str, Path]:
 
 
 def swap_isolator(system: System, variant: str) -> System:
+    """The system with a built-in isolator variant in the Isolator slot.
+
+    Parameters
+    ----------
+    system : System
+    variant : str
+        Variant name, any case.
+
+    Returns
+    -------
+    System
+        A copy; the original is unchanged.
+    """
     variant = isolator_variant(variant)
     cls = physics_class(variant)
     return system.swap("Isolator", variant,
@@ -134,7 +195,23 @@ def swap_isolator(system: System, variant: str) -> System:
 
 def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     """Parameter values per instance: .ssv values, the road preset, derived static loads,
-    then the user's overrides (checked against each component's declared ranges)."""
+    then the user's overrides (checked against each component's declared ranges).
+
+    Parameters
+    ----------
+    system : System
+    scenario : Scenario
+
+    Returns
+    -------
+    dict of str to dict
+        Instance name -> parameter name -> value.
+
+    Raises
+    ------
+    InputError
+        A value outside its range or of the wrong type, naming where it came from.
+    """
     params = {name: dict(el.parameters) for name, el in system.elements.items()}
     _check_values(system, params, "the system's parameter set (.ssv)", typed=True)
     if "Road" in params:
@@ -217,7 +294,14 @@ def _check_key(source, values):
 def check_components(system: System, params: dict[str, dict]) -> None:
     """Set up each component's physics class with its parameters, as its FMU will at
     initialisation: consistency checks, a road CSV, size limits fail here as InputError.
-    A parameter set that passed once is not set up again (the road table costs ~40 ms)."""
+    A parameter set that passed once is not set up again (the road table costs ~40 ms).
+
+    Parameters
+    ----------
+    system : System
+    params : dict of str to dict
+        From `parameters_for`.
+    """
     from stretcher_fmi.errors import StretcherError
     _check_connections(system)
     for inst, el in system.elements.items():
@@ -364,7 +448,18 @@ def _start_values(path: Path) -> dict:
 def design_warnings(system: System, params: dict[str, dict]) -> list[str]:
     """Warnings of the isolator's own design checks (e.g. a QuasiZeroStiffness static load
     outside its working range), from its physics class in this process: a Python warning
-    raised inside an FMU reaches no FMI log. Errors are left to the FMU's initialisation."""
+    raised inside an FMU reaches no FMI log. Errors are left to the FMU's initialisation.
+
+    Parameters
+    ----------
+    system : System
+    params : dict of str to dict
+
+    Returns
+    -------
+    list of str
+        One line per warning.
+    """
     from stretcher_fmi.errors import StretcherError
     el = system.elements.get("Isolator")
     cls = physics_class(el.source) if el is not None else None
@@ -410,11 +505,31 @@ class RunResult:
     params: dict | None = None   # the parameters the run set (None: derive from the scenario)
 
     def column(self, label: str) -> np.ndarray:
+        """Parameters
+        ----------
+        label : str
+            "Instance.variable" or "time".
+
+        Returns
+        -------
+        numpy.ndarray
+            That column of `data`.
+        """
         return self.data[:, self.columns.index(label)]
 
 
 def prepare(scenario: Scenario) -> tuple[System, dict]:
-    """Check the scenario and derive every parameter: all input errors surface here."""
+    """Check the scenario and derive every parameter: all input errors surface here.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    (System, dict)
+        The system and its parameters per instance.
+    """
     scenario.check()
     system = load_system(scenario)
     params = parameters_for(system, scenario)
@@ -429,7 +544,24 @@ def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master
 
     Ctrl-C is deferred to the next communication point (orchestrator.cosim.faults): the result
     then holds the samples so far and is marked partial (a Ctrl-C while the FMUs load
-    stops after the first step)."""
+    stops after the first step).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    fmu_paths : dict of str to Path, optional
+        The FMUs by source name; built (or taken from the cache) if not given.
+    progress : callable, optional
+        ``progress(k, n_steps)``.
+    master : Master, optional
+        A master of the same system to reuse.
+    observers : sequence of Observer
+
+    Returns
+    -------
+    RunResult
+        The recorded signals and their comfort summary (`summarize`).
+    """
     with deferred_interrupt() as interrupt:
         return _run(scenario, fmu_paths, progress, master, list(observers), interrupt)
 
@@ -492,8 +624,26 @@ def check_at_rest(master, params: dict, scenario: Scenario) -> list[str]:
     """After initialisation, with the floor still at rest, the deck must be at rest too: each
     mount's vertical force equal to the static load the master set. A chain that is not
     (an isolator that ignores `static_load{i}` or adds a force of its own) is refused with the
-    imbalance per mount; where the user set the static loads, it is a warning. Returns the
-    warnings."""
+    imbalance per mount; where the user set the static loads, it is a warning.
+
+    Parameters
+    ----------
+    master : Master
+        Initialised.
+    params : dict
+        The parameters the master set.
+    scenario : Scenario
+
+    Returns
+    -------
+    list of str
+        The warnings (empty when at rest).
+
+    Raises
+    ------
+    InputError
+        The chain is not at rest and the static loads are not the user's.
+    """
     iso, occ = master.by_name.get("Isolator"), master.by_name.get("Occupant")
     if iso is None or occ is None or "deck_az" not in occ.out_index:
         return []
@@ -520,6 +670,22 @@ def check_at_rest(master, params: dict, scenario: Scenario) -> list[str]:
 
 
 def summarize(result: RunResult) -> dict:
+    """The comfort summary of a run: ISO 2631-1 frequency-weighted r.m.s. accelerations
+    a_w = sqrt(1/T ∫ a_w(t)² dt) (Wk vertical, Wd horizontal, Wj head) of the floor (mean of
+    the mount points), deck, pelvis and head; isolation efficiency 100 (1 − a_w,deck /
+    a_w,floor) % (target ≥ 30 %); static deflection and maximum stroke of the mounts;
+    limiter contacts (rising edges).
+
+    Parameters
+    ----------
+    result : RunResult
+
+    Returns
+    -------
+    dict
+        The figures above plus isolator, road, speed, duration, step, algorithm, wall time,
+        real-time factor and whether the run is partial.
+    """
     from stretcher_fmi.comfort.evaluate import isolation_efficiency, weighted_rms
     sc = result.scenario
     t = result.data[:, 0]
@@ -570,8 +736,19 @@ def summarize(result: RunResult) -> dict:
 
 
 def driven_speed(params: dict) -> float | None:
-    """The speed the Road drives at (km/h), as the run sets it (--speed, the road preset, the
-    system's .ssv, else the Road's default); None for a system without a Road (rig, table)."""
+    """The speed the Road drives at (km/h), as the run sets it (the speed_kmh setting, the
+    road preset, the system's .ssv, else the Road's default).
+
+    Parameters
+    ----------
+    params : dict
+        Parameters per instance.
+
+    Returns
+    -------
+    float or None
+        None for a system without a Road (rig, table).
+    """
     if "Road" not in params:
         return None
     from stretcher_fmi.road import Road

@@ -26,11 +26,35 @@ def remove_extracted() -> None:
 
 
 def load_ssp(path: Path) -> System:
+    """Parameters
+    ----------
+    path : Path
+        An .ssp archive or a bare .ssd.
+
+    Returns
+    -------
+    System
+    """
     return load_ssp_with_fmus(path)[0]
 
 
 def load_ssp_with_fmus(path: Path) -> tuple[System, dict[str, Path]]:
-    """Read an .ssp (or a bare .ssd); return the system and the FMUs it ships."""
+    """Read an .ssp (or a bare .ssd); return the system and the FMUs it ships.
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    (System, dict of str to Path)
+        The system, and source name -> FMU file (unpacked) for the FMUs in the archive.
+
+    Raises
+    ------
+    InputError
+        A missing or unreadable file.
+    """
     path = Path(path)
     if not path.exists():
         raise InputError("system file not found", source=str(path))
@@ -82,7 +106,16 @@ def _check_fmu_archive(fmu: Path, ssp: Path) -> None:
 
 
 def check_target(out: Path) -> Path:
-    """The path an .ssp is to be written to, checked before any work (nothing is created)."""
+    """The path an .ssp is to be written to, checked before any work (nothing is created).
+
+    Parameters
+    ----------
+    out : Path
+
+    Returns
+    -------
+    Path
+    """
     import os
     out = Path(out)
     if out.suffix != ".ssp":
@@ -100,7 +133,25 @@ def check_target(out: Path) -> Path:
 
 def write_ssp(system: System, parameters: dict[str, dict], fmu_paths: dict[str, Path], out: Path,
               connector_types=None) -> Path:
-    """Write the whole system as one .ssp archive, atomically."""
+    """Write the whole system as one .ssp archive, atomically.
+
+    Parameters
+    ----------
+    system : System
+    parameters : dict of str to dict
+        Parameter values per instance (the .ssv files).
+    fmu_paths : dict of str to Path
+        The FMU of each element source (put in resources/).
+    out : Path
+        The .ssp file.
+    connector_types : callable, optional
+        As for `system.write_ssd`.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     from ..files import make_folder
     out = check_target(out)
     make_folder(out.parent, f"the folder of {out}")

@@ -33,7 +33,22 @@ VEHICLE_VARIANTS = ("Vehicle", "Rig")
 
 def isolator_variant(name: str) -> str:
     """The canonical name of an isolator variant, matched case-insensitively ('wirerope',
-    'WIREROPE' -> 'WireRope'); an unknown name is refused, naming the known ones."""
+    'WIREROPE' -> 'WireRope'); an unknown name is refused, naming the known ones.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    str
+        The variant's name as ISOLATOR_VARIANTS spells it.
+
+    Raises
+    ------
+    InputError
+        An unknown variant.
+    """
     key = str(name).strip().lower()
     for variant in ISOLATOR_VARIANTS:
         if variant.lower() == key:
@@ -57,6 +72,11 @@ class Connection:
     factor: float = 1.0
 
     def label(self) -> str:
+        """Returns
+        -------
+        str
+            "Start.connector -> End.connector".
+        """
         return f"{self.start_element}.{self.start_connector} -> {self.end_element}.{self.end_connector}"
 
 
@@ -69,6 +89,11 @@ class System:
     stop_time: float = 60.0
 
     def copy(self) -> "System":
+        """Returns
+        -------
+        System
+            An independent copy (elements, their parameters and the connections).
+        """
         return copy.deepcopy(self)
 
     def swap(self, element: str, source: str, ports_of) -> "System":
@@ -76,6 +101,24 @@ class System:
 
         `ports_of(source)` returns (inputs, outputs) name sets of that FMU. A swap that would
         drop a connection is refused, naming every connection it would drop.
+
+        Parameters
+        ----------
+        element : str
+            Element name, e.g. "Isolator".
+        source : str
+            The FMU source name it is to be built from.
+        ports_of : callable
+            ``ports_of(source) -> (set of input names, set of output names)``.
+
+        Returns
+        -------
+        System
+
+        Raises
+        ------
+        InputError
+            An unknown element, or connections the new source cannot serve.
         """
         if element not in self.elements:
             raise InputError(f"no component named '{element}' in system '{self.name}'")
@@ -93,6 +136,19 @@ class System:
 
 
 def default_connections(vehicle: str = "Vehicle") -> list[Connection]:
+    """The connections of the default chain: Road -> Vehicle wheels (for the Vehicle), the
+    floor (Vehicle or Rig mount points) -> Isolator bases, Occupant deck points -> Isolator
+    tops, Isolator forces -> Occupant and, with factor −1 (the reaction), -> the floor.
+
+    Parameters
+    ----------
+    vehicle : str
+        "Vehicle" or "Rig" (the shaker table, no Road).
+
+    Returns
+    -------
+    list of Connection
+    """
     conns = [Connection("Road", n, vehicle, n) for n in ports.road_outputs()] if vehicle == "Vehicle" else []
     for i in range(1, ports.N_MOUNTS + 1):
         for q in ("", "v"):
@@ -108,7 +164,16 @@ def default_connections(vehicle: str = "Vehicle") -> list[Connection]:
 def check_variant(name: str) -> str:
     """The canonical name of a built-in isolator variant (any case), or `name` itself if it is
     the path of a user's isolator FMU (``*.fmu``, which must exist); else a one-line
-    InputError."""
+    InputError.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    str
+    """
     if str(name).lower().endswith(".fmu"):
         from .contract import user_fmu
         user_fmu(name)
@@ -119,7 +184,19 @@ def check_variant(name: str) -> str:
 def default_system(isolator: str = "WireRope", vehicle: str = "Vehicle") -> System:
     """The shipped default system (default_system/stretcher.ssd + .ssv), with the isolator variant
     (and the Vehicle or the shaker Rig) chosen by swapping component sources. `isolator` may
-    be the path of a user's FMU, which must meet the isolator contract (`contract`)."""
+    be the path of a user's FMU, which must meet the isolator contract (`contract`).
+
+    Parameters
+    ----------
+    isolator : str
+        Variant name or FMU path.
+    vehicle : str
+        "Vehicle" or "Rig".
+
+    Returns
+    -------
+    System
+    """
     source = check_variant(isolator)
     path = None
     if source.lower().endswith(".fmu"):
@@ -145,7 +222,17 @@ def default_system(isolator: str = "WireRope", vehicle: str = "Vehicle") -> Syst
 
 
 def generated_default_system(isolator: str = "WireRope", vehicle: str = "Vehicle") -> System:
-    """The default system built in code; `write_default()` ships it as SSP files."""
+    """The default system built in code; `write_default()` ships it as SSP files.
+
+    Parameters
+    ----------
+    isolator : str
+    vehicle : str
+
+    Returns
+    -------
+    System
+    """
     isolator = isolator_variant(isolator)
     elements = {}
     if vehicle == "Vehicle":
@@ -169,7 +256,18 @@ def write_ssd(system: System, path: Path, connector_types=None, ssv_dir: str = "
     """Write the .ssd. connector_types(source) -> list of (name, kind, unit) or (name, kind,
     unit, base_unit) (optional); every unit a connector uses gets an ``ssd:Units`` entry
     with its SI BaseUnit: the one given (e.g. read from the FMU's UnitDefinitions), else the
-    one in cosim/units.py."""
+    one in cosim/units.py.
+
+    Parameters
+    ----------
+    system : System
+    path : Path
+        The .ssd file.
+    connector_types : callable, optional
+        Connectors per element source, as above; none written if not given.
+    ssv_dir : str
+        Folder of the .ssv files, relative to the .ssd.
+    """
     from .units import UNITS, base_unit
     root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=system.name)
     sysel = ET.SubElement(root, _q("ssd", "System"), name=system.name)
@@ -206,6 +304,17 @@ def write_ssd(system: System, path: Path, connector_types=None, ssv_dir: str = "
 
 
 def write_ssv(name: str, parameters: dict, path: Path) -> None:
+    """Write one SSP parameter set (.ssv), each value with the type Python gives it
+    (bool -> Boolean, int -> Integer, float -> Real, str -> String).
+
+    Parameters
+    ----------
+    name : str
+        The parameter set's name.
+    parameters : dict
+        Parameter name -> value.
+    path : Path
+    """
     root = ET.Element(_q("ssv", "ParameterSet"), version="1.0", name=name)
     params = ET.SubElement(root, _q("ssv", "Parameters"))
     for pname, value in parameters.items():
@@ -230,7 +339,16 @@ def _write_xml(root, path: Path) -> None:
 
 
 def read_ssv(path: Path) -> dict:
-    """Parameters of an .ssv file: name -> value (Real/Integer/Boolean/String)."""
+    """Parameters of an .ssv file: name -> value (Real/Integer/Boolean/String).
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    dict
+    """
     try:
         root = ET.parse(path).getroot()
     except FileNotFoundError:
@@ -261,7 +379,18 @@ def read_ssv(path: Path) -> dict:
 
 
 def read_ssd(path: Path, ssv_root: Path | None = None) -> System:
-    """Read an .ssd (and the .ssv files its components bind). Errors name file and element."""
+    """Read an .ssd (and the .ssv files its components bind). Errors name file and element.
+
+    Parameters
+    ----------
+    path : Path
+    ssv_root : Path, optional
+        Where the .ssv paths are relative to (default: the .ssd's folder).
+
+    Returns
+    -------
+    System
+    """
     path = Path(path)
     try:
         root = ET.parse(path).getroot()
@@ -334,7 +463,13 @@ def _number(text, what: str, path) -> float:
 
 def shipped_parameter_sets() -> dict[str, dict]:
     """The parameter sets shipped with the default system: the mount layout (one set shared
-    by Vehicle, Isolator and Occupant) and the occupant masses (docs/design.md §5)."""
+    by Vehicle, Isolator and Occupant) and the occupant masses (docs/design.md §5).
+
+    Returns
+    -------
+    dict of str to dict
+        Set name -> parameter name -> value.
+    """
     from stretcher_fmi.layout import DEFAULT_MOUNTS
     layout = {}
     for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, start=1):
@@ -358,6 +493,13 @@ def _physics_connectors(source: str):
 
 
 def write_default(directory: Path = SYSTEM_DIR) -> None:
+    """Write the default system as SSP files (stretcher.ssd and resources/*.ssv).
+
+    Parameters
+    ----------
+    directory : Path
+        Target folder (default: the shipped default_system folder).
+    """
     directory = Path(directory)
     (directory / "resources").mkdir(parents=True, exist_ok=True)
     system = generated_default_system()
