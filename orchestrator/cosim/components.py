@@ -10,6 +10,13 @@ from stretcher_fmi.errors import InputError
 
 
 def physics_classes() -> dict[str, type]:
+    """The physics class of every FMU this package builds.
+
+    Returns
+    -------
+    dict of str to type
+        Source (model identifier) -> Component subclass.
+    """
     from stretcher_fmi.isolators import VARIANTS
     from stretcher_fmi.occupant import Occupant
     from stretcher_fmi.rig import Rig
@@ -21,11 +28,38 @@ def physics_classes() -> dict[str, type]:
 
 
 def physics_class(source: str) -> type | None:
+    """Parameters
+    ----------
+    source : str
+        An element source (model identifier).
+
+    Returns
+    -------
+    type or None
+        Its Component subclass; None for a user's FMU.
+    """
     return physics_classes().get(source)
 
 
 def check_parameter(instance: str, source: str, name: str, value):
-    """Convert and range-check one parameter value; raise a one-line InputError."""
+    """Convert and range-check one parameter value; raise a one-line InputError.
+
+    Parameters
+    ----------
+    instance : str
+        Instance name, for the message.
+    source : str
+        Its source (model identifier).
+    name : str
+        Parameter name.
+    value
+        The value as given.
+
+    Returns
+    -------
+    float, int or str
+        The value converted to the parameter's kind (unchanged for a user's FMU).
+    """
     cls = physics_class(source)
     if cls is None:
         return value

@@ -33,7 +33,12 @@ MASTER_SETS = {
 
 
 def contract_ports() -> list[tuple[str, str, str, str]]:
-    """(name, causality, unit, meaning) of every port an isolator FMU must have."""
+    """(name, causality, unit, meaning) of every port an isolator FMU must have.
+
+    Returns
+    -------
+    list of (str, str, str, str)
+    """
     from stretcher_fmi.isolators import VARIANTS
     ref = next(iter(VARIANTS.values()))
     return ([(p.name, "input", p.unit, p.description) for p in ref.INPUTS]
@@ -41,7 +46,12 @@ def contract_ports() -> list[tuple[str, str, str, str]]:
 
 
 def contract_parameters() -> list[tuple[str, str, str, str]]:
-    """(name, required|optional, unit, what the master sets) of the contract's parameters."""
+    """(name, required|optional, unit, what the master sets) of the contract's parameters.
+
+    Returns
+    -------
+    list of (str, str, str, str)
+    """
     from stretcher_fmi.isolators import VARIANTS
     ref = next(iter(VARIANTS.values()))
     rows = []
@@ -56,7 +66,16 @@ def contract_parameters() -> list[tuple[str, str, str, str]]:
 
 
 def user_fmu(name: str | None) -> Path | None:
-    """The path of a user's isolator FMU when `name` names one (ends in .fmu), else None."""
+    """The path of a user's isolator FMU when `name` names one (ends in .fmu), else None.
+
+    Parameters
+    ----------
+    name : str or None
+
+    Returns
+    -------
+    Path or None
+    """
     if not name or not str(name).lower().endswith(".fmu"):
         return None
     path = Path(name).expanduser()
@@ -66,12 +85,30 @@ def user_fmu(name: str | None) -> Path | None:
 
 
 def variant_label(name: str) -> str:
-    """How a run names its isolator: the variant, or the file name of a user's FMU."""
+    """How a run names its isolator: the variant, or the file name of a user's FMU.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    str
+    """
     return Path(name).name if str(name).lower().endswith(".fmu") else name
 
 
 def source_name(path: Path) -> str:
-    """The component source a user's FMU runs under: its file stem, kept apart from ours."""
+    """The component source a user's FMU runs under: its file stem, kept apart from ours.
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    str
+    """
     from .components import physics_class
     stem = Path(path).stem
     if physics_class(stem) is not None:
@@ -82,7 +119,17 @@ def source_name(path: Path) -> str:
 
 def check_isolator_fmu(path: Path) -> tuple[list[str], list[str]]:
     """Every way the FMU at `path` breaks the contract (problems) and what it lacks that
-    the contract makes optional (warnings), each naming its place in modelDescription.xml."""
+    the contract makes optional (warnings), each naming its place in modelDescription.xml.
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    (list of str, list of str)
+        Problems, warnings.
+    """
     from .master import model_description, unit_of
     md = model_description(path)
     where = f"{Path(path).name}: modelDescription.xml"
@@ -125,7 +172,16 @@ def check_isolator_fmu(path: Path) -> tuple[list[str], list[str]]:
 
 
 def require_isolator_fmu(path: Path) -> list[str]:
-    """Raise one InputError listing every problem; return the warnings."""
+    """Raise one InputError listing every problem; return the warnings.
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    list of str
+    """
     problems, warnings = check_isolator_fmu(path)
     if problems:
         raise InputError(f"{Path(path).name} does not meet the isolator contract "
@@ -136,5 +192,15 @@ def require_isolator_fmu(path: Path) -> list[str]:
 
 
 def parameter_names(path: Path) -> set[str]:
+    """Parameters
+    ----------
+    path : Path
+        An FMU.
+
+    Returns
+    -------
+    set of str
+        The names of its variables of causality parameter.
+    """
     from .master import model_description
     return {v.name for v in model_description(path).modelVariables if v.causality == "parameter"}

@@ -30,10 +30,21 @@ class InterruptCheck(Observer):
         self.pending = False
 
     def check(self) -> None:
+        """Raise KeyboardInterrupt if an interrupt is pending (outside the stepping)."""
         if self.pending:
             raise KeyboardInterrupt
 
     def sample(self, k, t, master):
+        """Raise KeyboardInterrupt if an interrupt is pending.
+
+        Parameters
+        ----------
+        k : int
+            Step index.
+        t : float
+            Time after step k (s).
+        master : Master
+        """
         if self.pending:
             raise KeyboardInterrupt
 
@@ -51,7 +62,13 @@ def interrupt_exit_code() -> int:
 
 
 def stop_signal_raises(signum, frame):
-    """A signal handler: record the signal and stop at once (as Ctrl-C does by default)."""
+    """A signal handler: record the signal and stop at once (as Ctrl-C does by default).
+
+    Parameters
+    ----------
+    signum : int
+    frame : frame or None
+    """
     _RECEIVED.append(signum)
     raise KeyboardInterrupt
 
@@ -105,15 +122,40 @@ class Inject(Observer):
     which must be connected or requested) to `value` in the master's buffer."""
 
     def __init__(self, label: str, at_time: float, value: float = float("nan")):
+        """Parameters
+        ----------
+        label : str
+            "Instance.var" of an output in the master's buffers.
+        at_time : float
+            Time (s) from which it fires, once.
+        value : float
+            The value written (NaN: a non-finite output).
+        """
         self.label, self.at_time, self.value = label, float(at_time), float(value)
         self.fired = False
 
     def start(self, master):
+        """Find the output's place in the master's buffer.
+
+        Parameters
+        ----------
+        master : Master
+        """
         name, _, var = self.label.partition(".")
         inst = master.by_name[name]
         self._buf, self._idx = inst.out_buf, inst.out_index[var]
 
     def sample(self, k, t, master):
+        """Write `value` at the first t >= at_time.
+
+        Parameters
+        ----------
+        k : int
+            Step index.
+        t : float
+            Time after step k (s).
+        master : Master
+        """
         if not self.fired and t >= self.at_time - 1e-12:
             self._buf[self._idx] = self.value
             self.fired = True
@@ -126,15 +168,44 @@ class SetFixed(Observer):
     SimulationError naming the component, the call and the time."""
 
     def __init__(self, label: str, at_time: float, value: float):
+        """Parameters
+        ----------
+        label : str
+            "Instance.param" of a fixed Real parameter.
+        at_time : float
+            Time (s) from which it fires, once.
+        value : float
+        """
         self.label, self.at_time, self.value = label, float(at_time), float(value)
         self.fired = False
 
     def start(self, master):
+        """Find the parameter's value reference.
+
+        Parameters
+        ----------
+        master : Master
+        """
         name, _, var = self.label.partition(".")
         self._inst = master.by_name[name]
         self._vr = self._inst.variables[var].valueReference
 
     def sample(self, k, t, master):
+        """fmi2SetReal of the parameter at the first t >= at_time.
+
+        Parameters
+        ----------
+        k : int
+            Step index.
+        t : float
+            Time after step k (s).
+        master : Master
+
+        Raises
+        ------
+        SimulationError
+            The FMU's refusal.
+        """
         if not self.fired and t >= self.at_time - 1e-12:
             self.fired = True
             inst, vr = self._inst, self._vr
@@ -146,8 +217,24 @@ class RaiseAt(Observer):
     t >= at_time."""
 
     def __init__(self, at_time: float, exc=KeyboardInterrupt):
+        """Parameters
+        ----------
+        at_time : float
+            Time (s).
+        exc : BaseException instance or class
+        """
         self.at_time, self.exc = float(at_time), exc
 
     def sample(self, k, t, master):
+        """Raise `exc` at the first t >= at_time.
+
+        Parameters
+        ----------
+        k : int
+            Step index.
+        t : float
+            Time after step k (s).
+        master : Master
+        """
         if t >= self.at_time - 1e-12:
             raise self.exc

@@ -32,7 +32,12 @@ EXCLUDED_SUBPACKAGES = {"comfort", "__pycache__", "monolithic.py", "data"}
 
 
 def fmu_scripts() -> dict[str, Path]:
-    """Model identifier -> FMU script, from fmus/<folder>/sfmi_*.py."""
+    """Model identifier -> FMU script, from fmus/<folder>/sfmi_*.py.
+
+    Returns
+    -------
+    dict of str to Path
+    """
     scripts = {}
     for script in sorted(FMU_SOURCES.glob("*/sfmi_*.py")):
         scripts[_model_identifier(script)] = script
@@ -53,7 +58,13 @@ def _physics_files() -> list[Path]:
 
 def sources_hash() -> str:
     """Hash of everything an FMU is built from (physics, scripts, this builder, pythonfmu,
-    the native loader and the facts of this machine's Python that it records)."""
+    the native loader and the facts of this machine's Python that it records).
+
+    Returns
+    -------
+    str
+        16 hex digits, the cache folder's suffix.
+    """
     import json
 
     import pythonfmu
@@ -70,6 +81,13 @@ def sources_hash() -> str:
 
 
 def default_cache_dir() -> Path:
+    """The cache folder of this source version: ``$STRETCHER_FMI_CACHE`` (else
+    ``$XDG_CACHE_HOME/stretcher-fmi``, else ``~/.cache/stretcher-fmi``) / ``fmus-<hash>``.
+
+    Returns
+    -------
+    Path
+    """
     root = os.environ.get("STRETCHER_FMI_CACHE")
     base = Path(root) if root else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "stretcher-fmi"
     return base / f"fmus-{sources_hash()}"
@@ -78,7 +96,16 @@ def default_cache_dir() -> Path:
 def prune_cache(keep: Path | None = None) -> list[Path]:
     """Remove the cached FMU folders (``fmus-<hash>``) of other source versions next to
     `keep` (default: the current cache folder); return what was removed. Each version's
-    folder holds ~10 MB and is otherwise kept for ever."""
+    folder holds ~10 MB and is otherwise kept for ever.
+
+    Parameters
+    ----------
+    keep : Path, optional
+
+    Returns
+    -------
+    list of Path
+    """
     keep = Path(keep) if keep else default_cache_dir()
     removed = []
     if not keep.parent.is_dir():
@@ -92,7 +119,19 @@ def prune_cache(keep: Path | None = None) -> list[Path]:
 
 def ensure_fmus(cache_dir: Path | None = None, names: list[str] | None = None) -> dict[str, Path]:
     """Return model identifier -> built FMU path, building what is missing (and saying so in
-    one line on stderr: the first run of a source version takes some seconds longer)."""
+    one line on stderr: the first run of a source version takes some seconds longer).
+
+    Parameters
+    ----------
+    cache_dir : Path, optional
+        Default: `default_cache_dir()`.
+    names : iterable of str, optional
+        Only these FMUs (default: all).
+
+    Returns
+    -------
+    dict of str to Path
+    """
     import sys
     cache_dir = _usable(Path(cache_dir) if cache_dir else default_cache_dir())
     scripts = fmu_scripts()
@@ -123,12 +162,26 @@ def _digest(path: Path) -> str:
 
 
 def record_digest(fmu: Path) -> None:
-    """Write the content hash of a freshly built FMU beside it (`<name>.fmu.sha256`)."""
+    """Write the content hash of a freshly built FMU beside it (`<name>.fmu.sha256`).
+
+    Parameters
+    ----------
+    fmu : Path
+    """
     Path(str(fmu) + ".sha256").write_text(_digest(fmu) + "\n")
 
 
 def damage(fmu: Path) -> str | None:
-    """Why a cached FMU cannot be trusted (None: its content is the one recorded at build)."""
+    """Why a cached FMU cannot be trusted (None: its content is the one recorded at build).
+
+    Parameters
+    ----------
+    fmu : Path
+
+    Returns
+    -------
+    str or None
+    """
     try:
         recorded = Path(str(fmu) + ".sha256").read_text().strip()
     except OSError:
@@ -156,7 +209,14 @@ def _usable(cache_dir: Path) -> Path:
 
 def build_in_subprocess(out_dir: Path, names: list[str]) -> None:
     """Build in a child process: pythonfmu's builder imports each script into sys.modules,
-    and a host that later loads the FMU would then pick up that stale module."""
+    and a host that later loads the FMU would then pick up that stale module.
+
+    Parameters
+    ----------
+    out_dir : Path
+    names : iterable of str
+        Model identifiers to build.
+    """
     import subprocess
     import sys
     cmd = [sys.executable, "-m", "orchestrator.cosim.fmu_build", str(out_dir), *names]
@@ -167,6 +227,18 @@ def build_in_subprocess(out_dir: Path, names: list[str]) -> None:
 
 
 def build_all(out_dir: Path, progress=None) -> dict[str, Path]:
+    """Build every FMU into out_dir.
+
+    Parameters
+    ----------
+    out_dir : Path
+    progress : callable, optional
+        ``progress(name)`` after each FMU.
+
+    Returns
+    -------
+    dict of str to Path
+    """
     out = {}
     for name, script in fmu_scripts().items():
         out[name] = build_fmu(script, out_dir)
@@ -176,7 +248,18 @@ def build_all(out_dir: Path, progress=None) -> dict[str, Path]:
 
 
 def build_fmu(script: Path, out_dir: Path) -> Path:
-    """Build one FMU into out_dir atomically and return its path."""
+    """Build one FMU into out_dir atomically and return its path.
+
+    Parameters
+    ----------
+    script : Path
+        The FMU script (fmus/<folder>/sfmi_*.py).
+    out_dir : Path
+
+    Returns
+    -------
+    Path
+    """
     from pythonfmu.builder import FmuBuilder
 
     out_dir = Path(out_dir)
@@ -346,7 +429,16 @@ def _bytecode(entries: list) -> list:
 
 
 def validate(fmu: Path) -> list[str]:
-    """fmpy's validation problems for a built FMU (empty list = valid)."""
+    """fmpy's validation problems for a built FMU (empty list = valid).
+
+    Parameters
+    ----------
+    fmu : Path
+
+    Returns
+    -------
+    list of str
+    """
     from fmpy.validation import validate_fmu
     return validate_fmu(str(fmu))
 

@@ -14,7 +14,22 @@ from stretcher_fmi.errors import MissingModuleError, SimulationError
 
 
 def run_libcosim(ssp_path: Path, step: float, duration: float, signals: list[str]) -> dict[str, np.ndarray]:
-    """Simulate and return {"time": t, "Instance.var": samples} for the given signals."""
+    """Simulate and return {"time": t, "Instance.var": samples} for the given signals.
+
+    Parameters
+    ----------
+    ssp_path : Path
+    step : float
+        Communication step (s).
+    duration : float
+        Simulated time (s).
+    signals : list of str
+        "Instance.var" labels.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+    """
     try:
         from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
@@ -50,7 +65,22 @@ def run_libcosim(ssp_path: Path, step: float, duration: float, signals: list[str
 
 def run_ecos(ssp_path: Path, step: float, duration: float, signals: list[str]) -> dict[str, np.ndarray]:
     """Simulate the .ssp in ecos (ecospy, a C++ engine), {"time": t, "Instance.var": samples}.
-    Like libcosim it steps Jacobi-like: compare with our `--algorithm jacobi`."""
+    Like libcosim it steps Jacobi-like: compare with our Jacobi algorithm.
+
+    Parameters
+    ----------
+    ssp_path : Path
+    step : float
+        Communication step (s).
+    duration : float
+        Simulated time (s).
+    signals : list of str
+        "Instance.var" labels.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+    """
     sim = load_ecospy().EcosSimulation(step_size=step, ssp_path=str(ssp_path))
     try:
         sim.init()
@@ -71,7 +101,12 @@ def run_ecos(ssp_path: Path, step: float, duration: float, signals: list[str]) -
 def load_ecospy():
     """The ecospy module. Its wheel ships the engine without libtbb.so.12, which the `tbb`
     wheel installs into this environment's lib/: loaded first (RTLD_GLOBAL) so the engine
-    finds it."""
+    finds it.
+
+    Returns
+    -------
+    module
+    """
     import ctypes
     import os
     import sys

@@ -28,7 +28,12 @@ PYTHONFMU_LIB = "libpythonfmu-export.so"  # pythonfmu's binary, renamed (its SON
 
 def host_facts() -> dict:
     """The building Python as the loader needs it, and why a native loader cannot be built
-    (``missing``, empty when it can)."""
+    (``missing``, empty when it can).
+
+    Returns
+    -------
+    dict
+    """
     import sys
 
     import numpy
@@ -88,7 +93,12 @@ def _fmi_headers() -> Path:
 @lru_cache(maxsize=None)
 def loader_binary() -> bytes | None:
     """The compiled loader for this machine's Python (None if it cannot be built; the
-    reason is ``host_facts()['missing']``). Compiled once per process."""
+    reason is ``host_facts()['missing']``). Compiled once per process.
+
+    Returns
+    -------
+    bytes or None
+    """
     facts = host_facts()
     if facts["missing"]:
         return None
@@ -106,7 +116,16 @@ def loader_binary() -> bytes | None:
 
 
 def compile_host(out: Path) -> Path:
-    """The minimal native FMI host (native_host.c) as an executable at out."""
+    """The minimal native FMI host (native_host.c) as an executable at out.
+
+    Parameters
+    ----------
+    out : Path
+
+    Returns
+    -------
+    Path
+    """
     compiler = _compiler()
     if not compiler:
         from stretcher_fmi.errors import SimulationError
@@ -125,13 +144,40 @@ def _compile(compiler: str, source: Path, out: Path, flags: list[str]) -> None:
 
 
 def clean_env() -> dict[str, str]:
-    """The environment of a native tool started from a desktop: no Python variables."""
+    """The environment of a native tool started from a desktop: no Python variables.
+
+    Returns
+    -------
+    dict of str to str
+    """
     return {"PATH": "/usr/bin:/bin"}
 
 
 def run_native(host: Path, fmu_dir: Path, uri: str, steps: int = 1, step: float = 1e-3,
                vrs: tuple[int, ...] = (), timeout: float = 120.0) -> subprocess.CompletedProcess:
-    """Run the native host on an extracted FMU in a clean environment."""
+    """Run the native host on an extracted FMU in a clean environment.
+
+    Parameters
+    ----------
+    host : Path
+        From `compile_host`.
+    fmu_dir : Path
+        The unpacked FMU.
+    uri : str
+        The resource location handed to fmi2Instantiate.
+    steps : int
+        fmi2DoStep calls.
+    step : float
+        Communication step (s).
+    vrs : tuple of int
+        Value references read (fmi2GetReal) after the steps.
+    timeout : float
+        Seconds.
+
+    Returns
+    -------
+    subprocess.CompletedProcess
+    """
     import xml.etree.ElementTree as ET
     md = ET.parse(Path(fmu_dir) / "modelDescription.xml").getroot()
     ident = md.find("CoSimulation").get("modelIdentifier")
@@ -143,7 +189,16 @@ def run_native(host: Path, fmu_dir: Path, uri: str, steps: int = 1, step: float 
 def check_host(fmu: Path) -> tuple[bool, str]:
     """Whether the FMU loads in a native FMI host on this machine, as one line: by running
     the native host on it in a clean environment when a C compiler is there, otherwise from
-    the facts the FMU recorded at build time."""
+    the facts the FMU recorded at build time.
+
+    Parameters
+    ----------
+    fmu : Path
+
+    Returns
+    -------
+    (bool, str)
+    """
     import zipfile
     with zipfile.ZipFile(fmu) as zf:
         names = zf.namelist()

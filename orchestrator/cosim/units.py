@@ -45,7 +45,17 @@ DISPLAY_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
 
 def base_unit(name: str) -> dict[str, str]:
     """The BaseUnit attributes of a unit (values as XML strings); a unit missing from the
-    table is a declaration error, found at build time rather than by a user's tool."""
+    table is a declaration error, found at build time rather than by a user's tool.
+
+    Parameters
+    ----------
+    name : str
+        A unit as the components declare it, e.g. "m/s2".
+
+    Returns
+    -------
+    dict of str to str
+    """
     try:
         spec = UNITS[name]
     except KeyError:
