@@ -122,7 +122,7 @@ class DivergenceGuard(Observer):
             what = "non-finite" if not math.isfinite(value) else f"runaway ({value:.3g})"
             raise DivergenceError(
                 f"{name} is {what}; step {master.h:g} s may be too large for stability, try "
-                f"a smaller one", component=inst.name, call="fmi2DoStep", time=t, names=("step",))
+                f"a smaller step", component=inst.name, call="fmi2DoStep", time=t, names=("step",))
 
 
 @dataclass
