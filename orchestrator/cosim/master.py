@@ -663,16 +663,7 @@ class Jacobi:
         self._get = [(inst, f.get_outputs) for inst, f in plan if f.get_outputs is not None]
 
     def step(self, m: "Master", t: float, h: float) -> None:
-        """One communication step from t to t + h.
-
-        Parameters
-        ----------
-        m : Master
-        t : float
-            Communication point (s).
-        h : float
-            Communication step (s).
-        """
+        """One communication step from t to t + h (parameters as GaussSeidel.step)."""
         for pull in self._pull:
             pull()
         for inst, set_inputs in self._set:
