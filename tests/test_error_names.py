@@ -68,6 +68,11 @@ def test_a_library_error_names_the_parameter_and_the_cli_maps_it_to_the_flag():
     (["run", "--step", "0.05", "--duration", "1"], "error: --step 0.05 s is too large"),
     (["run", "--duration", "0.0005"], "error: --duration 0.0005 s is shorter than one --step 0.001 s"),
     (["rig", "--freqs", "0.5:20:1"], "error: --freqs N must be in [2, 200], got 1"),
+    # the parameter quoted as the component names it stays; the settings it came from are flags
+    (["run", "--duration", "0.05"], "parameter 'duration' = 0.05 is outside its range [0.1, "
+                                    "36000] s (from --road, --speed and --duration)"),
+    (["optimize", "--var", "Isolator.kz=-5:2"], "error: --var Isolator.kz=-5:2: Isolator: "
+                                                 "parameter 'kz' = -5 is outside its range"),
 ])
 def test_the_cli_line_still_names_the_flag(args, line):
     r = run_cli(*args)

@@ -216,7 +216,7 @@ def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     _check_values(system, params, "the system's parameter set (.ssv)", typed=True)
     if "Road" in params:
         road = road_parameters(scenario.road, scenario.speed_kmh, scenario.duration)
-        _check_values(system, {"Road": road}, "road/speed_kmh/duration",
+        _check_values(system, {"Road": road}, "road, speed_kmh and duration",
                       names=("road", "speed_kmh", "duration"))
         params["Road"].update(road)
     foreign = user_fmu_paths(scenario)

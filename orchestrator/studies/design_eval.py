@@ -265,16 +265,19 @@ class DesignVar:
 def parse_var(text: str, isolator: str) -> DesignVar:
     from ..cosim.components import physics_class
     from ..cosim.system import default_system
+    def bad(why):
+        return InputError(f"variable '{text}': {why}", names=("variable",))
+
     lhs, sep, rng = text.partition("=")
     lo_s, sep2, hi_s = rng.partition(":")
     if not sep or not sep2:
-        raise InputError(names=("variable",), message=f"variable '{text}': expected [INSTANCE.]PARAM[,PARAM...]=LO:HI")
+        raise bad("expected [INSTANCE.]PARAM[,PARAM...]=LO:HI")
     try:
         lo, hi = float(lo_s), float(hi_s)
     except ValueError:
-        raise InputError(names=("variable",), message=f"variable '{text}': bounds must be numbers") from None
+        raise bad("bounds must be numbers") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise InputError(names=("variable",), message=f"variable '{text}': need finite bounds with LO < HI")
+        raise bad("need finite bounds with LO < HI")
     system = default_system(isolator)
     keys, kinds, inst = [], set(), "Isolator"
     for part in lhs.split(","):
@@ -288,25 +291,29 @@ def parse_var(text: str, isolator: str) -> DesignVar:
         if pname.startswith("-"):  # INSTANCE.-PARAM
             sign, pname = -sign, pname[1:]
         if inst not in system.elements:
-            raise InputError(names=("variable",), message=f"variable '{text}': unknown instance '{inst}' (use "
+            raise bad(f"unknown instance '{inst}' (use "
                              f"{', '.join(system.elements)})")
         cls = physics_class(system.elements[inst].source)
         try:
             spec = cls.parameter_spec(pname)
         except InputError:
-            raise InputError(names=("variable",), message=f"variable '{text}': {inst} ({cls.NAME}) has no parameter "
+            raise bad(f"{inst} ({cls.NAME}) has no parameter "
                              f"'{pname}' (see `stretcher-fmi params`)") from None
         if spec.kind == "string":
-            raise InputError(names=("variable",), message=f"variable '{text}': '{pname}' is not numeric")
+            raise bad(f"'{pname}' is not numeric")
         for v in (lo, hi):
-            spec.check(f"variable {text}: {inst}", sign * v)
+            try:
+                spec.check(f"variable {text}: {inst}", sign * v)
+            except InputError as exc:
+                exc.names = ("variable",)
+                raise
         kinds.add(spec.kind)
         keys.append((f"{inst}.{pname}", sign))
     integer = bool(kinds & {"integer", "boolean"})
     if integer and kinds - {"integer", "boolean"}:
-        raise InputError(names=("variable",), message=f"variable '{text}': mixes integer and real parameters")
+        raise bad("mixes integer and real parameters")
     if integer and (lo != int(lo) or hi != int(hi)):
-        raise InputError(names=("variable",), message=f"variable '{text}': integer parameters need integer bounds")
+        raise bad("integer parameters need integer bounds")
     return DesignVar(text, tuple(keys), lo, hi, integer)
 
 
@@ -353,13 +360,13 @@ def parse_objectives(text: str) -> list[Objective]:
                 road = item[len(metric) + 1:] or None
                 break
         else:
-            raise InputError(names=("objective",), message=f"objective '{item}': unknown metric (use "
-                             f"{', '.join(METRICS)}, optionally -ROAD)")
+            raise InputError(f"objective '{item}': unknown metric (use "
+                             f"{', '.join(METRICS)}, optionally -ROAD)", names=("objective",))
         where = METRICS[metric][2]
         if road is not None and (where != "road" or road not in RANDOM_ROADS):
-            raise InputError(names=("objective",), message=f"objective '{item}': '{metric}' takes "
+            raise InputError(f"objective '{item}': '{metric}' takes "
                              + ("a random road: gravel, asphalt, A..H" if where == "road"
-                                else "no road"))
+                                else "no road"), names=("objective",))
         out.append(Objective(metric, road))
     if not out:
         raise InputError("objective: name at least one objective", names=("objective",))
