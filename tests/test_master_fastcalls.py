@@ -33,16 +33,19 @@ def test_fast_calls_read_and_write_what_fmpys_own_calls_do(fmu_paths):
             assert isinstance(f, FastCalls)
             vrs = [inst.variables[n].valueReference for n in inst.out_names]
             inst.out_buf[:] = np.nan
-            assert f.get_outputs() <= FMI2_WARNING
+            get_real, get_args = f.get_outputs
+            assert get_real(*get_args) <= FMI2_WARNING
             assert list(inst.out_buf) == inst.slave.getReal(vrs)  # fmpy's list API
             if inst.in_names:
                 assert f.set_inputs is not None
                 inst.in_buf[0] += 1e-4  # a new value through the fast call...
-                assert f.set_inputs() <= FMI2_WARNING
+                set_real, set_args = f.set_inputs
+                assert set_real(*set_args) <= FMI2_WARNING
                 vr = inst.variables[inst.in_names[0]].valueReference
                 assert inst.slave.getReal([vr]) == [inst.in_buf[0]]  # ...is what the FMU holds
-            assert f.do_step(m.stop_time, m.h) <= FMI2_WARNING
-            assert f.get_outputs() <= FMI2_WARNING
+            do_step, c = f.do_step
+            assert do_step(c, m.stop_time, m.h, 1) <= FMI2_WARNING
+            assert get_real(*get_args) <= FMI2_WARNING
             assert list(inst.out_buf) == inst.slave.getReal(vrs)
         road = m.by_name["Road"]
         assert road.fast_calls().set_inputs is None and road.fast_calls().pull is None
@@ -55,7 +58,8 @@ def test_a_refused_call_is_a_status_and_a_message_in_the_owning_masters_router(f
     try:
         iso = a.by_name["Isolator"]
         iso.slave.terminate()
-        status = iso.fast_calls().do_step(a.stop_time, a.h)
+        do_step, c = iso.fast_calls().do_step
+        status = do_step(c, a.stop_time, a.h, 1)
         assert status == 2  # fmi2Discard: a doStep out of turn, the instance stays usable
         with pytest.raises(SimulationError, match="fmi2DoStep.*not allowed in state TERMINATED"):
             iso.raise_status("fmi2DoStep", status, a.stop_time)

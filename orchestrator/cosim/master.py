@@ -27,7 +27,6 @@ import math
 import tempfile
 import weakref
 from contextlib import suppress
-from functools import partial
 from pathlib import Path
 from typing import Callable, NamedTuple
 
@@ -273,14 +272,18 @@ def _route(environment, instance, status, category, message):
 
 
 class FastCalls(NamedTuple):
-    """The per-step FMI calls of one instance, prebuilt on its current buffers (issue 7):
-    each returns the FMI status (compare with FMI2_WARNING; `FmuInstance.raise_status` turns
-    a failure into the error), and a None entry means there is nothing to call."""
+    """The per-step FMI calls of one instance, prebuilt on its current buffers (issue 7).
 
-    pull: Callable[[], None] | None              # inputs from the master's Y, or None
-    set_inputs: Callable[[], int] | None         # fmi2SetReal of every connected input
-    do_step: Callable[[float, float], int]       # fmi2DoStep(t, h)
-    get_outputs: Callable[[], int] | None        # fmi2GetReal of every requested output
+    Each call is a raw function and its prebuilt first arguments, called as below (no
+    wrapper in between: a lambda or functools.partial around each call costs a few % of
+    the co-simulation); each returns the FMI status, to compare with FMI2_WARNING
+    (`FmuInstance.raise_status` turns a failure into the error). None: nothing to call.
+    """
+
+    pull: Callable[[], None] | None          # pull(): inputs from the master's Y
+    set_inputs: tuple | None                 # (fn, args): fn(*args), fmi2SetReal of the inputs
+    do_step: tuple                           # (fn, c): fn(c, t, h, 1), fmi2DoStep
+    get_outputs: tuple | None                # (fn, args): fn(*args), fmi2GetReal of the outputs
 
 
 class FmuInstance:
@@ -383,12 +386,11 @@ class FmuInstance:
         FastCalls
             pull / set_inputs / get_outputs (None where nothing is connected) and do_step.
         """
-        do_step, c = self._do_step, self._c
         return FastCalls(
             pull=self.pull if self._take is not None else None,
-            set_inputs=partial(self._set_real, *self._set_args) if self._n_in else None,
-            do_step=lambda t, h: do_step(c, t, h, 1),
-            get_outputs=partial(self._get_real, *self._get_args) if self._n_out else None)
+            set_inputs=(self._set_real, self._set_args) if self._n_in else None,
+            do_step=(self._do_step, self._c),
+            get_outputs=(self._get_real, self._get_args) if self._n_out else None)
 
     def set_input_buffer(self, buf) -> None:
         """Use ``buf`` as the input buffer (e.g. a view of the master's Y: no copy at all).
@@ -583,11 +585,11 @@ def exchange(plan: list[tuple], t: float) -> None:
         if pull is not None:
             pull()
         if set_inputs is not None:
-            status = set_inputs()
+            status = set_inputs[0](*set_inputs[1])
             if status > FMI2_WARNING:
                 inst.raise_status("fmi2SetReal", status, t)
         if get_outputs is not None:
-            status = get_outputs()
+            status = get_outputs[0](*get_outputs[1])
             if status > FMI2_WARNING:
                 inst.raise_status("fmi2GetReal", status, t)
 
@@ -596,7 +598,7 @@ class GaussSeidel:
     """Sources (state outputs) set their inputs and step; then every FMU steps; sources give
     their outputs at t + h; direct-feedthrough FMUs then take their inputs at t + h and give
     their outputs. ``prepare`` flattens that order into lists of each instance's FastCalls,
-    so a step runs no per-instance Python method (issue 7)."""
+    so a step runs no per-instance Python method and no wrapper around an FMI call (issue 7)."""
 
     name = "gauss-seidel"
 
@@ -609,9 +611,9 @@ class GaussSeidel:
             Wired and initialised.
         """
         src = exchange_plan(m.sources)
-        self._pre = [(inst, f.pull, f.set_inputs) for inst, f in src if f.set_inputs is not None]
-        self._steps = [(inst, inst.fast_calls().do_step) for inst in m.instances]
-        self._post = [(inst, f.get_outputs) for inst, f in src if f.get_outputs is not None]
+        self._pre = [(inst, f.pull, *f.set_inputs) for inst, f in src if f.set_inputs is not None]
+        self._steps = [(inst, *inst.fast_calls().do_step) for inst in m.instances]
+        self._post = [(inst, *f.get_outputs) for inst, f in src if f.get_outputs is not None]
         self._feed = exchange_plan(m.feedthrough)
 
     def step(self, m: "Master", t: float, h: float) -> None:
@@ -626,18 +628,18 @@ class GaussSeidel:
             Communication step (s).
         """
         t1 = t + h
-        for inst, pull, set_inputs in self._pre:
+        for inst, pull, set_real, args in self._pre:
             if pull is not None:
                 pull()
-            status = set_inputs()
+            status = set_real(*args)
             if status > FMI2_WARNING:
                 inst.raise_status("fmi2SetReal", status, t)
-        for inst, do_step in self._steps:
-            status = do_step(t, h)
+        for inst, do_step, c in self._steps:
+            status = do_step(c, t, h, 1)
             if status > FMI2_WARNING:
                 inst.raise_status("fmi2DoStep", status, t)
-        for inst, get_outputs in self._post:
-            status = get_outputs()
+        for inst, get_real, args in self._post:
+            status = get_real(*args)
             if status > FMI2_WARNING:
                 inst.raise_status("fmi2GetReal", status, t1)
         exchange(self._feed, t1)
@@ -658,25 +660,25 @@ class Jacobi:
         """
         plan = exchange_plan(m.instances)
         self._pull = [f.pull for _, f in plan if f.pull is not None]
-        self._set = [(inst, f.set_inputs) for inst, f in plan if f.set_inputs is not None]
-        self._steps = [(inst, f.do_step) for inst, f in plan]
-        self._get = [(inst, f.get_outputs) for inst, f in plan if f.get_outputs is not None]
+        self._set = [(inst, *f.set_inputs) for inst, f in plan if f.set_inputs is not None]
+        self._steps = [(inst, *f.do_step) for inst, f in plan]
+        self._get = [(inst, *f.get_outputs) for inst, f in plan if f.get_outputs is not None]
 
     def step(self, m: "Master", t: float, h: float) -> None:
         """One communication step from t to t + h (parameters as GaussSeidel.step)."""
         for pull in self._pull:
             pull()
-        for inst, set_inputs in self._set:
-            status = set_inputs()
+        for inst, set_real, args in self._set:
+            status = set_real(*args)
             if status > FMI2_WARNING:
                 inst.raise_status("fmi2SetReal", status, t)
-        for inst, do_step in self._steps:
-            status = do_step(t, h)
+        for inst, do_step, c in self._steps:
+            status = do_step(c, t, h, 1)
             if status > FMI2_WARNING:
                 inst.raise_status("fmi2DoStep", status, t)
         t1 = t + h
-        for inst, get_outputs in self._get:
-            status = get_outputs()
+        for inst, get_real, args in self._get:
+            status = get_real(*args)
             if status > FMI2_WARNING:
                 inst.raise_status("fmi2GetReal", status, t1)
 

@@ -47,7 +47,8 @@ class ModelState(IntEnum):
     ERROR = 32               # a call failed inside the model (initialisation, an output map)
 
 
-_I, _M, _C, _F, _T, _E = ModelState
+# the state is held as a plain int (IntEnum members are slower in the per-call checks)
+_I, _M, _C, _F, _T, _E = (int(s) for s in ModelState)
 _ANY = _I | _M | _C | _F | _T | _E
 _READ = _M | _C | _F | _T | _E      # getters: not before fmi2EnterInitializationMode
 _WRITE = _I | _M | _C               # setters (parameters further restricted by variability)
@@ -350,7 +351,7 @@ class ComponentSlave(Fmi2Slave):
     def _refuse(self, call):
         """A call out of turn: logged, the state unchanged, then raised (pythonfmu turns it
         into fmi2Fatal; compat.WORKAROUNDS 'refusal_status')."""
-        self._fail(call, SimulationError(f"not allowed in state {self._state.name}"))
+        self._fail(call, SimulationError(f"not allowed in state {ModelState(self._state).name}"))
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._check("fmi2SetupExperiment")
@@ -403,7 +404,7 @@ class ComponentSlave(Fmi2Slave):
         same way (fmi2Discard, the only failure status pythonfmu's doStep can return) and
         leaves the state as it was."""
         if not self._state & _STEP_OK:
-            self._discard("fmi2DoStep", f"not allowed in state {self._state.name}")
+            self._discard("fmi2DoStep", f"not allowed in state {ModelState(self._state).name}")
             return False
         if not step_size > 0.0:
             return self._discard("fmi2DoStep", f"communication step must be positive, got {step_size!r}")
@@ -452,7 +453,7 @@ class ComponentSlave(Fmi2Slave):
     def _discard(self, call, message):
         """Log a failed step at fmi2Error; the instance is then in STEP_FAILED."""
         self.log(f"{self.instance_name} ({type(self.model).__name__}) {call}: {message}", Fmi2Status.error)
-        if self._state is _C:
+        if self._state == _C:
             self._state = _F
         return False
 
@@ -470,7 +471,7 @@ class ComponentSlave(Fmi2Slave):
         # outputs not yet formed (new inputs, a lazy step) are formed after a restore
         return {"r": list(self._r), "u": list(self._u), "y": list(self._y),
                 "stale": self._stale, "step_pending": self._step_pending,
-                "time": self._time, "state": self._state.name,
+                "time": self._time, "state": ModelState(self._state).name,
                 "model": self.model.save_memory()}
 
     def _set_fmu_state(self, state):
@@ -479,7 +480,7 @@ class ComponentSlave(Fmi2Slave):
         self._u = list(state["u"])
         self._y = list(state["y"])
         self._time = state["time"]
-        self._state = ModelState[state["state"]]
+        self._state = int(ModelState[state["state"]])
         self.model.restore_memory(state["model"])
         self._stale = state["stale"]
         self._step_pending = state["step_pending"]
