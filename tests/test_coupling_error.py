@@ -143,7 +143,7 @@ def test_a_step_that_cannot_be_stable_is_refused_before_the_run(tmp_path, fmu_pa
     assert p.returncode == 2 and not out.exists()
     line = p.stderr.strip()
     assert len(line.splitlines()) == 1 and "cannot be stable" in line, line
-    largest = float(line.split("the largest stable step is ")[1].split(" s")[0])
+    largest = float(line.split("at most ")[1].split(" s is stable")[0])
     assert 0.004 < largest < 0.05
     res = run(Scenario(duration=4.0, step=largest), fmu_paths=fmu_paths)
     assert np.isfinite(res.summary["deck"]["aw_z"]) and not res.partial

@@ -86,9 +86,9 @@ def check_step(system, params: dict, step: float, algorithm: str) -> None:
         h_ok = largest_stable_step(chain.parts, algorithm, step)
         raise InputError(
             f"step {step:g} s cannot be stable for this chain ({system.elements['Isolator'].source}, "
-            f"{algorithm}): linearised at rest, its coupled step grows ×{growth:.3g} per step "
-            f"(fastest mode {_fastest(chain):.0f} 1/s); the largest stable step is "
-            f"{_round_down(h_ok):g} s")
+            f"{algorithm}): linearised at rest, one coupled update grows ×{growth:.3g} "
+            f"(fastest mode {_fastest(chain):.0f} 1/s); at most {_round_down(h_ok):g} s is stable",
+            names=("step",))
 
 
 def _fastest(chain) -> float:

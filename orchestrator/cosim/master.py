@@ -25,8 +25,10 @@ from __future__ import annotations
 import ctypes
 import math
 import tempfile
+import weakref
 from contextlib import suppress
 from pathlib import Path
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -36,13 +38,30 @@ from .observers import _POSITION, DivergenceGuard, Observer, Recorder, Signal  #
 from .system import System
 
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+FMI2_WARNING = 1  # the status check: a call returning more than fmi2Warning has failed
 _EXTRACTED: dict[str, str] = {}
 _MODEL_DESCRIPTIONS: dict[str, object] = {}
 
 
 def model_description(fmu_path: Path):
     """fmpy's model description of an FMU (cached); a file that is no FMU or whose
-    modelDescription fmpy refuses (e.g. an undefined unit) is bad input in one line."""
+    modelDescription fmpy refuses (e.g. an undefined unit) is bad input in one line.
+
+    Parameters
+    ----------
+    fmu_path : Path
+        The .fmu file.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+        Read once per path and process.
+
+    Raises
+    ------
+    InputError
+        Not a readable FMU, or a modelDescription.xml fmpy refuses.
+    """
     import zipfile
     from fmpy import read_model_description
     key = str(fmu_path)
@@ -60,7 +79,18 @@ def model_description(fmu_path: Path):
 def output_dependencies(md) -> dict[str, set[str]]:
     """Output name -> the variables it depends on directly. FMI 2.0: an output listed
     without a `dependencies` attribute (pythonfmu writes none) depends on every input, and
-    so does an output missing from <ModelStructure><Outputs>."""
+    so does an output missing from <ModelStructure><Outputs>.
+
+    Parameters
+    ----------
+    md : fmpy ModelDescription
+        From `model_description`.
+
+    Returns
+    -------
+    dict of str to set of str
+        For every output, the names of the variables it depends on directly.
+    """
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     listed = {u.variable.name: (set(inputs) if u.dependencies is None
                                 else {d.name for d in u.dependencies}) for u in md.outputs}
@@ -69,7 +99,16 @@ def output_dependencies(md) -> dict[str, set[str]]:
 
 
 def unit_of(variable) -> str:
-    """The unit of a Real variable: its own or its declared type's ('' if none)."""
+    """The unit of a Real variable: its own or its declared type's ('' if none).
+
+    Parameters
+    ----------
+    variable : fmpy ScalarVariable
+
+    Returns
+    -------
+    str
+    """
     unit = getattr(variable, "unit", None)
     if not unit and getattr(variable, "declaredType", None) is not None:
         unit = getattr(variable.declaredType, "unit", None)
@@ -147,49 +186,130 @@ def _raw_calls(slave):
         return raw["fmi2DoStep"], raw["fmi2GetReal"], raw["fmi2SetReal"], False
 
 
-# fmpy's logger proxy forwards every FMU's messages to the logger registered last, so one
-# shared logger routes them by instance name (a per-instance closure would see only the
-# messages of the newest instance).
-_MESSAGES: dict[str, list[str]] = {}
-_LOGGER = []
+class LogRouter:
+    """The FMU messages of one master's instances, the last ``keep`` per instance name.
+
+    fmpy's native logger proxy keeps one Python logger for the whole process (the one
+    registered last) and must never be left holding a freed one, so the ctypes callback is
+    one process-wide function, `_route`; each instance's callbacks carry its router's key as
+    componentEnvironment (which FMUs hand back with every message), and `_route` delivers
+    the message to that router. A router that is gone drops its messages.
+    """
+
+    _live: "weakref.WeakValueDictionary[int, LogRouter]" = weakref.WeakValueDictionary()
+    _callback = None  # the process-wide ctypes logger, created once
+
+    def __init__(self, keep: int = 20):
+        """Parameters
+        ----------
+        keep : int
+            Messages kept per instance (the newest).
+        """
+        self.keep = keep
+        self.boxes: dict[str, list[str]] = {}
+        self.key = id(self)
+        LogRouter._live[self.key] = self
+
+    def mailbox(self, name: str) -> list[str]:
+        """An empty message list for instance ``name`` (replacing an earlier one).
+
+        Parameters
+        ----------
+        name : str
+            The instance name the FMU logs with.
+
+        Returns
+        -------
+        list of str
+            Filled with that instance's messages as they arrive.
+        """
+        box = self.boxes[name] = []
+        return box
+
+    def deliver(self, instance: str, message: str) -> None:
+        """Append one message to the mailbox of ``instance``, keeping the newest ``keep``.
+
+        Parameters
+        ----------
+        instance : str
+            The instance name the FMU logged with.
+        message : str
+        """
+        box = self.boxes.setdefault(instance, [])
+        box.append(message)
+        del box[:-self.keep]
+
+    def callbacks(self):
+        """fmi2CallbackFunctions for one instance, routed here (keep them alive with it).
+
+        Returns
+        -------
+        fmpy.fmi2.fmi2CallbackFunctions
+            Logger (through fmpy's proxy where present), calloc/free, and this router's key
+            as componentEnvironment.
+        """
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        if LogRouter._callback is None:
+            LogRouter._callback = fmi2CallbackLoggerTYPE(_route)
+        cb = fmi2CallbackFunctions()
+        cb.logger = LogRouter._callback
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.componentEnvironment = self.key
+        with suppress(Exception):  # older fmpy without the proxy: the logger is called directly
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(ctypes.byref(cb))
+        return cb
 
 
-def _shared_logger(logger_type):
-    if not _LOGGER:
-        def route(component, instance, status, category, message):
-            name = instance.decode("utf-8", "replace") if instance else ""
-            box = _MESSAGES.setdefault(name, [])
-            box.append(message.decode("utf-8", "replace") if message else "")
-            del box[:-20]
-        _LOGGER.append(logger_type(route))
-    return _LOGGER[0]
+def _route(environment, instance, status, category, message):
+    router = LogRouter._live.get(environment)
+    if router is not None:
+        router.deliver(instance.decode("utf-8", "replace") if instance else "",
+                       message.decode("utf-8", "replace") if message else "")
+
+
+class FastCalls(NamedTuple):
+    """The per-step FMI calls of one instance, prebuilt on its current buffers (issue 7).
+
+    Each call is a raw function and its prebuilt first arguments, called as below (no
+    wrapper in between: a lambda or functools.partial around each call costs a few % of
+    the co-simulation); each returns the FMI status, to compare with FMI2_WARNING
+    (`FmuInstance.raise_status` turns a failure into the error). None: nothing to call.
+    """
+
+    pull: Callable[[], None] | None          # pull(): inputs from the master's Y
+    set_inputs: tuple | None                 # (fn, args): fn(*args), fmi2SetReal of the inputs
+    do_step: tuple                           # (fn, c): fn(c, t, h, 1), fmi2DoStep
+    get_outputs: tuple | None                # (fn, args): fn(*args), fmi2GetReal of the outputs
 
 
 class FmuInstance:
     """One FMU instance with preallocated input/output buffers and raw FMI calls."""
 
-    def __init__(self, name: str, fmu_path: Path):
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
+    def __init__(self, name: str, fmu_path: Path, router: LogRouter | None = None):
+        """Instantiate one FMU.
+
+        Parameters
+        ----------
+        name : str
+            Instance name (the SSP element name).
+        fmu_path : Path
+            The .fmu file.
+        router : LogRouter, optional
+            Where the FMU's messages go (the master's); a private one if not given.
+        """
+        from fmpy.fmi2 import FMU2Slave
         self.name = name
         self.path = Path(fmu_path)
         self.md = model_description(self.path)
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.messages = _MESSAGES.setdefault(name, [])
-        del self.messages[:]
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = _shared_logger(fmi2CallbackLoggerTYPE)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        with suppress(Exception):  # older fmpy without the proxy: the logger is called directly
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(ctypes.byref(self._callbacks))
+        self.router = router if router is not None else LogRouter()
+        self.messages = self.router.mailbox(name)
+        self._callbacks = self.router.callbacks()
+        self.initialized = False  # fmi2ExitInitializationMode succeeded since the last reset
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=_extract(self.path),
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=name)
@@ -206,7 +326,21 @@ class FmuInstance:
     def configure(self, in_names: list[str], out_names: list[str], out_buf=None) -> None:
         """Set the connected inputs and requested outputs (each in value-reference order).
 
-        out_buf: a float64 view to use as the output buffer (the master's Y block)."""
+        Parameters
+        ----------
+        in_names : list of str
+            The inputs the master sets.
+        out_names : list of str
+            The outputs it reads.
+        out_buf : numpy.ndarray, optional
+            A float64 view to use as the output buffer (the master's Y block); a new array if
+            not given.
+
+        Raises
+        ------
+        InputError
+            A name that is no variable of the FMU.
+        """
         for n in list(in_names) + list(out_names):
             if n not in self.variables:
                 raise InputError(f"{self.name} ({self.path.stem}) has no variable '{n}'")
@@ -227,7 +361,45 @@ class FmuInstance:
         self._take = None          # (Y.take, index array) or None: nothing to copy
         self._scale: list = []     # (view of in_buf, factor) for factors other than 1
 
+    def set_pull(self, take, idx, scale) -> None:
+        """How `pull` fills the inputs: ``take(idx, out=in_buf)`` (the master's Y.take),
+        then each (view of the input buffer, factor) scaled in place (Master._plan_pull).
+
+        Parameters
+        ----------
+        take : callable
+            ``Y.take`` of the master's output vector.
+        idx : numpy.ndarray of intp
+            Position in Y of each input, in input order.
+        scale : list of (numpy.ndarray, float)
+            Views of the input buffer and the factor other than 1 each is multiplied by.
+        """
+        self._take = (take, idx)
+        self._scale = list(scale)
+
+    def fast_calls(self) -> FastCalls:
+        """The per-step calls on the current buffers (build them after `configure`, the
+        input buffer and the pull plan are final).
+
+        Returns
+        -------
+        FastCalls
+            pull / set_inputs / get_outputs (None where nothing is connected) and do_step.
+        """
+        return FastCalls(
+            pull=self.pull if self._take is not None else None,
+            set_inputs=(self._set_real, self._set_args) if self._n_in else None,
+            do_step=(self._do_step, self._c),
+            get_outputs=(self._get_real, self._get_args) if self._n_out else None)
+
     def set_input_buffer(self, buf) -> None:
+        """Use ``buf`` as the input buffer (e.g. a view of the master's Y: no copy at all).
+
+        Parameters
+        ----------
+        buf : numpy.ndarray
+            float64, one value per connected input.
+        """
         self.in_buf = buf
         self._in_ptr = buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         self._set_args = (self._c_arg, self.in_vr, ctypes.c_size_t(self._n_in), self._in_ptr)
@@ -244,24 +416,59 @@ class FmuInstance:
                     np.multiply(view, fac, out=view)
 
     def set_inputs(self, t: float) -> None:
+        """fmi2SetReal of every connected input from the input buffer.
+
+        Parameters
+        ----------
+        t : float
+            Current time (s), for the error message.
+        """
         if self._n_in:
             status = self._set_real(*self._set_args)
             if status > 1:
-                self._raise("fmi2SetReal", status, t)
+                self.raise_status("fmi2SetReal", status, t)
 
     def get_outputs(self, t: float) -> None:
+        """fmi2GetReal of every requested output into the output buffer.
+
+        Parameters
+        ----------
+        t : float
+            Current time (s), for the error message.
+        """
         if self._n_out:
             status = self._get_real(*self._get_args)
             if status > 1:
-                self._raise("fmi2GetReal", status, t)
+                self.raise_status("fmi2GetReal", status, t)
 
     def do_step(self, t: float, h: float) -> None:
+        """fmi2DoStep from t over h.
+
+        Parameters
+        ----------
+        t : float
+            Current communication point (s).
+        h : float
+            Communication step (s).
+        """
         status = self._do_step(self._c, t, h, 1)
         if status > 1:
-            self._raise("fmi2DoStep", status, t)
+            self.raise_status("fmi2DoStep", status, t)
 
     # ---- lifecycle --------------------------------------------------------------------
     def set_parameters(self, values: dict) -> None:
+        """Set parameter (or input start) values by name, each with the setter of its type.
+
+        Parameters
+        ----------
+        values : dict of str to value
+            Converted to the variable's FMI type (Real, Integer, Boolean, String).
+
+        Raises
+        ------
+        InputError
+            An unknown parameter, or a value that does not convert.
+        """
         for name, value in values.items():
             var = self.variables.get(name)
             if var is None or var.causality not in ("parameter", "input"):
@@ -281,19 +488,32 @@ class FmuInstance:
             self._call(f"fmi2Set{var.type}", lambda: setter([var.valueReference], [conv]))
 
     def enter_initialization(self, start: float, stop: float | None) -> None:
+        """fmi2SetupExperiment and fmi2EnterInitializationMode.
+
+        Parameters
+        ----------
+        start : float
+            Start time (s).
+        stop : float or None
+            Stop time (s), if defined.
+        """
         self._call("fmi2SetupExperiment", lambda: self.slave.setupExperiment(startTime=start, stopTime=stop))
         self._call("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
 
     def exit_initialization(self) -> None:
         self._call("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
+        self.initialized = True
 
     def reset(self) -> None:
         self._call("fmi2Reset", self.slave.reset)
+        self.initialized = False
 
     def free(self) -> None:
-        """Best effort: a failed instance may refuse fmi2Terminate; it is freed anyway."""
-        with suppress(Exception):
-            self.slave.terminate()
+        """Best effort: fmi2Terminate if initialised (FMI allows it only then; a failed
+        instance may refuse it), then fmi2FreeInstance."""
+        if self.initialized:
+            with suppress(Exception):
+                self.slave.terminate()
         with suppress(Exception):
             # fmi2FreeInstance only: fmpy's freeInstance also dlclose()s the library, and
             # unloading pythonfmu's native library while the interpreter lives is unsafe.
@@ -304,13 +524,25 @@ class FmuInstance:
         try:
             return fn()
         except FMICallException as exc:
-            self._raise(name, exc.status, t)
+            self.raise_status(name, exc.status, t)
         except Exception as exc:
             if isinstance(exc, InputError):
                 raise
             raise SimulationError(str(exc), component=self.name, call=name, time=t) from exc
 
-    def _raise(self, call, status, t):
+    def raise_status(self, call: str, status: int, t: float | None) -> None:
+        """Raise the SimulationError of a failed call (status > FMI2_WARNING), with the
+        FMU's last message.
+
+        Parameters
+        ----------
+        call : str
+            The FMI function, e.g. "fmi2DoStep".
+        status : int
+            The fmi2Status it returned.
+        t : float or None
+            Time of the call (s).
+        """
         detail = self._last_message() or "no message from the FMU"
         raise SimulationError(detail, component=self.name, call=call, time=t,
                               status=_STATUS[status] if status < len(_STATUS) else str(status))
@@ -323,30 +555,43 @@ class FmuInstance:
 
 
 # ---- algorithms ---------------------------------------------------------------------------
-def _pull_of(inst: FmuInstance):
-    return inst.pull if inst._take is not None else None
-
-
 def exchange_plan(instances: list[FmuInstance]) -> list[tuple]:
-    """Flattened (instance, pull, setReal, args, getReal, args) per instance, for `exchange`."""
-    return [(inst, _pull_of(inst), inst._set_real if inst._n_in else None, inst._set_args,
-             inst._get_real if inst._n_out else None, inst._get_args) for inst in instances]
+    """(instance, its FastCalls) per instance, for `exchange`.
+
+    Parameters
+    ----------
+    instances : list of FmuInstance
+        In evaluation order; configured and wired.
+
+    Returns
+    -------
+    list of (FmuInstance, FastCalls)
+    """
+    return [(inst, inst.fast_calls()) for inst in instances]
 
 
 def exchange(plan: list[tuple], t: float) -> None:
     """Each instance in turn takes its inputs from Y and gives its outputs at time t: the
-    direct-feedthrough pass of a Gauss–Seidel step and of the initialisation."""
-    for inst, pull, set_real, set_args, get_real, get_args in plan:
+    direct-feedthrough pass of a Gauss–Seidel step and of the initialisation.
+
+    Parameters
+    ----------
+    plan : list of tuple
+        From `exchange_plan`, in evaluation order.
+    t : float
+        Time of the exchange (s), for error messages.
+    """
+    for inst, (pull, set_inputs, _, get_outputs) in plan:
         if pull is not None:
             pull()
-        if set_real is not None:
-            status = set_real(*set_args)
-            if status > 1:
-                inst._raise("fmi2SetReal", status, t)
-        if get_real is not None:
-            status = get_real(*get_args)
-            if status > 1:
-                inst._raise("fmi2GetReal", status, t)
+        if set_inputs is not None:
+            status = set_inputs[0](*set_inputs[1])
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2SetReal", status, t)
+        if get_outputs is not None:
+            status = get_outputs[0](*get_outputs[1])
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2GetReal", status, t)
 
 
 class GaussSeidel:
@@ -355,55 +600,93 @@ class GaussSeidel:
     their outputs; last, sources with observed outputs that depend on their inputs (the
     bodies' accelerations on the isolator forces) take their inputs at t + h once more, so
     what the observers record at t + h is consistent with the inputs at t + h (formed with
-    the extrapolated inputs instead, the deck a_w,z reads (ωh)² high: +2.9 % at 5 ms). ``prepare`` flattens that order into tuples of raw calls and prebuilt
-    ctypes arguments, so a step runs no per-instance Python method (issue 7)."""
+    the extrapolated inputs instead, the deck a_w,z reads (ωh)² high: +2.9 % at 5 ms).
+    ``prepare`` flattens that order into lists of each instance's FastCalls, so a step runs
+    no per-instance Python method and no wrapper around an FMI call (issue 7)."""
 
     name = "gauss-seidel"
 
     def prepare(self, m: "Master") -> None:
+        """Flatten the step order of master ``m`` (after its initialisation).
+
+        Parameters
+        ----------
+        m : Master
+            Wired and initialised.
+        """
+        src = exchange_plan(m.sources)
         # a refreshed source already holds the inputs of t (set at the end of the last step)
-        self._pre = [(inst, _pull_of(inst), inst._set_real, inst._set_args)
-                     for inst in m.sources if inst._n_in and inst not in m.refreshed]
-        self._steps = [(inst, inst._do_step, inst._c) for inst in m.instances]
-        self._post = [(inst, inst._get_real, inst._get_args)
-                      for inst in m.sources if inst._n_out]
+        self._pre = [(inst, f.pull, *f.set_inputs) for inst, f in src
+                     if f.set_inputs is not None and inst not in m.refreshed]
+        self._steps = [(inst, *inst.fast_calls().do_step) for inst in m.instances]
+        self._post = [(inst, *f.get_outputs) for inst, f in src if f.get_outputs is not None]
         self._feed = exchange_plan(m.feedthrough + m.refreshed)
 
     def step(self, m: "Master", t: float, h: float) -> None:
+        """One communication step from t to t + h.
+
+        Parameters
+        ----------
+        m : Master
+        t : float
+            Communication point (s).
+        h : float
+            Communication step (s).
+        """
         t1 = t + h
         for inst, pull, set_real, args in self._pre:
             if pull is not None:
                 pull()
             status = set_real(*args)
-            if status > 1:
-                inst._raise("fmi2SetReal", status, t)
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2SetReal", status, t)
         for inst, do_step, c in self._steps:
             status = do_step(c, t, h, 1)
-            if status > 1:
-                inst._raise("fmi2DoStep", status, t)
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2DoStep", status, t)
         for inst, get_real, args in self._post:
             status = get_real(*args)
-            if status > 1:
-                inst._raise("fmi2GetReal", status, t1)
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2GetReal", status, t1)
         exchange(self._feed, t1)
 
 
 class Jacobi:
+    """Every FMU takes last step's outputs, then all step, then all give their outputs."""
+
     name = "jacobi"
 
     def prepare(self, m: "Master") -> None:
-        """Nothing to flatten: Jacobi's step is four plain loops over the instances."""
+        """Each instance's FastCalls, in the master's order.
+
+        Parameters
+        ----------
+        m : Master
+            Wired and initialised.
+        """
+        plan = exchange_plan(m.instances)
+        self._pull = [f.pull for _, f in plan if f.pull is not None]
+        self._set = [(inst, *f.set_inputs) for inst, f in plan if f.set_inputs is not None]
+        self._steps = [(inst, *f.do_step) for inst, f in plan]
+        self._get = [(inst, *f.get_outputs) for inst, f in plan if f.get_outputs is not None]
 
     def step(self, m: "Master", t: float, h: float) -> None:
-        for inst in m.instances:
-            inst.pull()
-        for inst in m.instances:
-            inst.set_inputs(t)
-        for inst in m.instances:
-            inst.do_step(t, h)
+        """One communication step from t to t + h (parameters as GaussSeidel.step)."""
+        for pull in self._pull:
+            pull()
+        for inst, set_real, args in self._set:
+            status = set_real(*args)
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2SetReal", status, t)
+        for inst, do_step, c in self._steps:
+            status = do_step(c, t, h, 1)
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2DoStep", status, t)
         t1 = t + h
-        for inst in m.instances:
-            inst.get_outputs(t1)
+        for inst, get_real, args in self._get:
+            status = get_real(*args)
+            if status > FMI2_WARNING:
+                inst.raise_status("fmi2GetReal", status, t1)
 
 
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
@@ -414,17 +697,34 @@ class Master:
     """Instantiates a System, initialises it to a consistent start and steps it."""
 
     def __init__(self, system: System, fmu_paths: dict[str, Path], algorithm: str = "gauss-seidel"):
+        """Instantiate every element of the system (freed again if one fails).
+
+        Parameters
+        ----------
+        system : System
+            Elements and connections.
+        fmu_paths : dict of str to Path
+            The FMU of each element source.
+        algorithm : str
+            "gauss-seidel" or "jacobi".
+
+        Raises
+        ------
+        InputError
+            An unknown algorithm or an element without an FMU.
+        """
         if algorithm not in ALGORITHMS:
             raise InputError(f"unknown algorithm '{algorithm}' (use {' or '.join(ALGORITHMS)})")
         self.system = system
         self.algorithm = ALGORITHMS[algorithm]()
         self.instances: list[FmuInstance] = []
         self.by_name: dict[str, FmuInstance] = {}
+        self.log = LogRouter()  # the FMU messages of this master's instances
         try:
             for el in system.elements.values():
                 if el.source not in fmu_paths:
                     raise InputError(f"component '{el.name}': no FMU '{el.source}' available")
-                inst = FmuInstance(el.name, fmu_paths[el.source])
+                inst = FmuInstance(el.name, fmu_paths[el.source], self.log)
                 self.instances.append(inst)
                 self.by_name[el.name] = inst
         except Exception:
@@ -433,7 +733,18 @@ class Master:
         self.extra_outputs: dict[str, list[str]] = {}
 
     def request(self, label: str) -> None:
-        """Make `Instance.variable` available in the output buffers (for observers)."""
+        """Make `Instance.variable` available in the output buffers (for observers).
+
+        Parameters
+        ----------
+        label : str
+            "Instance.variable".
+
+        Raises
+        ------
+        InputError
+            An unknown instance or variable.
+        """
         name, _, var = label.partition(".")
         if name not in self.by_name:
             raise InputError(f"unknown component '{name}' in signal '{label}'")
@@ -475,8 +786,8 @@ class Master:
             self.y_offset[inst.name] = off
             off += n
         for inst in self.instances:
-            idx = np.zeros(inst._n_in, dtype=np.intp)
-            fac = np.ones(inst._n_in)
+            idx = np.zeros(len(inst.in_names), dtype=np.intp)
+            fac = np.ones(len(inst.in_names))
             for c in self.system.connections:
                 if c.end_element != inst.name:
                     continue
@@ -498,15 +809,16 @@ class Master:
         if (fac == 1.0).all() and (np.diff(idx) == 1).all():
             inst.set_input_buffer(self.Y[idx[0]:idx[0] + n])
             return
-        inst._take = (self.Y.take, idx)
+        scale = []
         k = 0
         while k < n:
             j = k
             while j + 1 < n and fac[j + 1] == fac[k]:
                 j += 1
             if fac[k] != 1.0:
-                inst._scale.append((inst.in_buf[k:j + 1], float(fac[k])))
+                scale.append((inst.in_buf[k:j + 1], float(fac[k])))
             k = j + 1
+        inst.set_pull(self.Y.take, idx, scale)
 
     def _order(self) -> None:
         """Split FMUs into state-output sources and direct-feedthrough ones (topologically)."""
@@ -537,6 +849,29 @@ class Master:
             for o in i.out_names if (i.name, o) not in connected)]
 
     def initialize(self, start: float, stop: float, h: float, parameters: dict[str, dict]) -> None:
+        """Wire the instances, set the parameters and initialise to a consistent start.
+
+        In initialisation mode the values are propagated n + 1 times (n instances) through the
+        evaluation order, so every input equals its source's output at t = start before
+        fmi2ExitInitializationMode; after it the sources give their outputs and the
+        direct-feedthrough FMUs are evaluated once more, then the algorithm prepares its step.
+
+        Parameters
+        ----------
+        start, stop : float
+            Start and stop time (s).
+        h : float
+            Communication step (s), positive and finite.
+        parameters : dict of str to dict
+            Parameter values per instance name.
+
+        Raises
+        ------
+        InputError
+            A bad step, a bad connection, an algebraic loop or a bad parameter.
+        SimulationError
+            An FMU refuses its initialisation.
+        """
         if not (h > 0 and math.isfinite(h)):
             raise InputError(f"step must be a positive number of seconds, got {h}")
         self.start_time, self.stop_time, self.h = float(start), float(stop), float(h)
@@ -556,6 +891,22 @@ class Master:
         self.algorithm.prepare(self)
 
     def run(self, observers: list[Observer] = (), progress=None) -> None:
+        """Step from start to stop at t_k = start + k·h (never by adding h).
+
+        Parameters
+        ----------
+        observers : list of Observer
+            Started, sampled after every step k (in order) and finished.
+        progress : callable, optional
+            ``progress(k, n_steps)``, called about 100 times.
+
+        Raises
+        ------
+        InputError
+            The duration is shorter than one step.
+        SimulationError
+            A failed FMI call (or an observer's, e.g. DivergenceError).
+        """
         n_steps = int(round((self.stop_time - self.start_time) / self.h))
         if n_steps < 1:
             raise InputError(f"duration {self.stop_time - self.start_time:g} s is shorter than one step {self.h:g} s")

@@ -41,21 +41,53 @@ class Scenario:
     vehicle: str = "Vehicle"
 
     def check(self) -> None:
+        """Check the run settings before any work.
+
+        Raises
+        ------
+        InputError
+            Naming the parameter: duration or step not positive, speed_kmh outside [1, 250],
+            step > 0.02 s, more than 5e7 steps, duration shorter than one step, a record
+            interval shorter than the step.
+        """
         for name, value in (("duration", self.duration), ("step", self.step)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise InputError(f"--{name} must be a positive number of seconds, got {value}")
+                raise InputError(f"{name} must be a positive number of seconds, got {value}", names=(name,))
         if self.speed_kmh is not None and not (math.isfinite(self.speed_kmh) and 1 <= self.speed_kmh <= 250):
-            raise InputError(f"--speed must be in [1, 250] km/h, got {self.speed_kmh:g}")
+            raise InputError(f"speed_kmh must be in [1, 250] km/h, got {self.speed_kmh:g}",
+                             names=("speed_kmh",))
         if self.duration / self.step > 5e7:
-            raise InputError(f"--duration {self.duration:g} s at --step {self.step:g} s is more "
-                             f"than 5e7 steps")
+            raise InputError(f"duration {self.duration:g} s at step {self.step:g} s is more "
+                             f"than 5e7 steps", names=("duration", "step"))
         if self.duration < self.step:
-            raise InputError(f"--duration {self.duration:g} s is shorter than one --step {self.step:g} s")
+            raise InputError(f"duration {self.duration:g} s is shorter than one step {self.step:g} s",
+                             names=("duration", "step"))
         if self.record_interval is not None and self.record_interval < self.step:
             raise InputError("record interval must not be shorter than the step")
 
 
 def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict:
+    """The Road's parameters for a road preset or a road CSV.
+
+    Parameters
+    ----------
+    road : str
+        A preset name (gravel, asphalt, A..H, ...) or "csv:PATH".
+    speed_kmh : float or None
+        Driving speed; None keeps the preset's.
+    duration : float
+        Run duration (s).
+
+    Returns
+    -------
+    dict
+        Road parameter name -> value.
+
+    Raises
+    ------
+    InputError
+        An unknown preset, or a CSV path that is missing or a folder.
+    """
     from stretcher_fmi.road import road_preset
     if road.startswith("csv:"):
         path = Path(road[4:]).expanduser()
@@ -77,7 +109,16 @@ def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict
 
 def load_system(scenario: Scenario) -> System:
     """The scenario's system: the default chain, or an .ssp, with the isolator variant (or
-    a user's isolator FMU, checked against the contract) in the Isolator slot."""
+    a user's isolator FMU, checked against the contract) in the Isolator slot.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    System
+    """
     fmu = user_fmu(scenario.isolator)
     if fmu is not None:
         _warn_once(require_isolator_fmu(fmu))
@@ -109,7 +150,16 @@ def _fmu_ports(path: Path) -> tuple[set, set]:
 
 def user_fmu_paths(scenario: Scenario) -> dict[str, Path]:
     """Source name -> FMU of the user's components: the isolator FMU the scenario names and
-    the FMUs of its .ssp that are none of ours."""
+    the FMUs of its .ssp that are none of ours.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    dict of str to Path
+    """
     from .components import physics_class
     out = {}
     if scenario.system_file:
@@ -123,6 +173,19 @@ def user_fmu_paths(scenario: Scenario) -> dict[str, Path]:
 
 
 def swap_isolator(system: System, variant: str) -> System:
+    """The system with a built-in isolator variant in the Isolator slot.
+
+    Parameters
+    ----------
+    system : System
+    variant : str
+        Variant name, any case.
+
+    Returns
+    -------
+    System
+        A copy; the original is unchanged.
+    """
     variant = isolator_variant(variant)
     cls = physics_class(variant)
     return system.swap("Isolator", variant,
@@ -131,20 +194,37 @@ def swap_isolator(system: System, variant: str) -> System:
 
 def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     """Parameter values per instance: .ssv values, the road preset, derived static loads,
-    then the user's overrides (checked against each component's declared ranges)."""
+    then the user's overrides (checked against each component's declared ranges).
+
+    Parameters
+    ----------
+    system : System
+    scenario : Scenario
+
+    Returns
+    -------
+    dict of str to dict
+        Instance name -> parameter name -> value.
+
+    Raises
+    ------
+    InputError
+        A value outside its range or of the wrong type, naming where it came from.
+    """
     params = {name: dict(el.parameters) for name, el in system.elements.items()}
     _check_values(system, params, "the system's parameter set (.ssv)", typed=True)
     if "Road" in params:
         road = road_parameters(scenario.road, scenario.speed_kmh, scenario.duration)
-        _check_values(system, {"Road": road}, "--road/--speed/--duration")
+        _check_values(system, {"Road": road}, "road, speed_kmh and duration",
+                      names=("road", "speed_kmh", "duration"))
         params["Road"].update(road)
     foreign = user_fmu_paths(scenario)
     user: dict[str, dict] = {}
     for key, value in scenario.overrides.items():
         inst, _, pname = key.partition(".")
         if not pname or inst not in system.elements:
-            raise InputError(f"--set {key}: expected INSTANCE.PARAM with INSTANCE one of "
-                             f"{', '.join(system.elements)}")
+            raise InputError(f"overrides {key}: expected INSTANCE.PARAM with INSTANCE one of "
+                             f"{', '.join(system.elements)}", names=("overrides",))
         source = system.elements[inst].source
         if source in foreign:
             user.setdefault(inst, {})[pname] = _check_foreign(inst, foreign[source], pname, value)
@@ -194,7 +274,7 @@ def _check_foreign(inst: str, path: Path, name: str, value):
 _SSV_TYPES = {"real": (float, int), "integer": (int, float), "boolean": (bool, int), "string": (str,)}
 
 
-def _check_values(system, params, origin, typed=False):
+def _check_values(system, params, origin, typed=False, names=()):
     """Range-check values not given by --set like overrides (in place), so a bad .ssv value
     or option fails here, naming the parameter and its origin, not in an FMU's
     initialisation. typed: values carry their .ssv type, which must suit the parameter
@@ -214,7 +294,7 @@ def _check_values(system, params, origin, typed=False):
                                          f"{value!r} for a {kind} parameter")
                 values[name] = check_parameter(inst, source, name, value)
             except InputError as exc:
-                raise InputError(f"{exc.one_line()} (from {origin})") from None
+                raise InputError(f"{exc.one_line()} (from {origin})", names=names) from None
 
 
 _CHECKED: set = set()  # parameter sets already set up successfully (a study repeats them)
@@ -233,7 +313,14 @@ def _check_key(source, values):
 def check_components(system: System, params: dict[str, dict]) -> None:
     """Set up each component's physics class with its parameters, as its FMU will at
     initialisation: consistency checks, a road CSV, size limits fail here as InputError.
-    A parameter set that passed once is not set up again (the road table costs ~40 ms)."""
+    A parameter set that passed once is not set up again (the road table costs ~40 ms).
+
+    Parameters
+    ----------
+    system : System
+    params : dict of str to dict
+        From `parameters_for`.
+    """
     from stretcher_fmi.errors import StretcherError
     _check_connections(system)
     for inst, el in system.elements.items():
@@ -380,7 +467,18 @@ def _start_values(path: Path) -> dict:
 def design_warnings(system: System, params: dict[str, dict]) -> list[str]:
     """Warnings of the isolator's own design checks (e.g. a QuasiZeroStiffness static load
     outside its working range), from its physics class in this process: a Python warning
-    raised inside an FMU reaches no FMI log. Errors are left to the FMU's initialisation."""
+    raised inside an FMU reaches no FMI log. Errors are left to the FMU's initialisation.
+
+    Parameters
+    ----------
+    system : System
+    params : dict of str to dict
+
+    Returns
+    -------
+    list of str
+        One line per warning.
+    """
     from stretcher_fmi.errors import StretcherError
     el = system.elements.get("Isolator")
     cls = physics_class(el.source) if el is not None else None
@@ -426,14 +524,35 @@ class RunResult:
     params: dict | None = None   # the parameters the run set (None: derive from the scenario)
 
     def column(self, label: str) -> np.ndarray:
+        """Parameters
+        ----------
+        label : str
+            "Instance.variable" or "time".
+
+        Returns
+        -------
+        numpy.ndarray
+            That column of `data`.
+        """
         return self.data[:, self.columns.index(label)]
 
 
 def prepare(scenario: Scenario, check_step: bool = True) -> tuple[System, dict]:
     """Check the scenario and derive every parameter: all input errors surface here, the
-    coupling step refused where the chain's model says it cannot be stable
-    (coupling_check.check_step; ``check_step=False`` for a caller that only wants the
-    parameters, e.g. to choose a step)."""
+    coupling step refused where the chain's model says it cannot be stable.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    check_step : bool
+        Judge the step by the chain's model (coupling_check.check_step); False for a caller
+        that only wants the parameters, e.g. to choose a step.
+
+    Returns
+    -------
+    (System, dict)
+        The system and its parameters per instance.
+    """
     from .coupling_check import check_step as check_coupling_step
     scenario.check()
     system = load_system(scenario)
@@ -451,7 +570,24 @@ def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master
 
     Ctrl-C is deferred to the next communication point (orchestrator.cosim.faults): the result
     then holds the samples so far and is marked partial (a Ctrl-C while the FMUs load
-    stops after the first step)."""
+    stops after the first step).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    fmu_paths : dict of str to Path, optional
+        The FMUs by source name; built (or taken from the cache) if not given.
+    progress : callable, optional
+        ``progress(k, n_steps)``.
+    master : Master, optional
+        A master of the same system to reuse.
+    observers : sequence of Observer
+
+    Returns
+    -------
+    RunResult
+        The recorded signals and their comfort summary (`summarize`).
+    """
     with deferred_interrupt() as interrupt:
         return _run(scenario, fmu_paths, progress, master, list(observers), interrupt)
 
@@ -569,8 +705,26 @@ def check_at_rest(master, params: dict, scenario: Scenario) -> list[str]:
     """After initialisation, with the floor still at rest, the deck must be at rest too: each
     mount's vertical force equal to the static load the master set. A chain that is not
     (an isolator that ignores `static_load{i}` or adds a force of its own) is refused with the
-    imbalance per mount; where the user set the static loads, it is a warning. Returns the
-    warnings."""
+    imbalance per mount; where the user set the static loads, it is a warning.
+
+    Parameters
+    ----------
+    master : Master
+        Initialised.
+    params : dict
+        The parameters the master set.
+    scenario : Scenario
+
+    Returns
+    -------
+    list of str
+        The warnings (empty when at rest).
+
+    Raises
+    ------
+    InputError
+        The chain is not at rest and the static loads are not the user's.
+    """
     iso, occ = master.by_name.get("Isolator"), master.by_name.get("Occupant")
     if iso is None or occ is None or "deck_az" not in occ.out_index:
         return []
@@ -597,6 +751,22 @@ def check_at_rest(master, params: dict, scenario: Scenario) -> list[str]:
 
 
 def summarize(result: RunResult) -> dict:
+    """The comfort summary of a run: ISO 2631-1 frequency-weighted r.m.s. accelerations
+    a_w = sqrt(1/T ∫ a_w(t)² dt) (Wk vertical, Wd horizontal, Wj head) of the floor (mean of
+    the mount points), deck, pelvis and head; isolation efficiency 100 (1 − a_w,deck /
+    a_w,floor) % (target ≥ 30 %); static deflection and maximum stroke of the mounts;
+    limiter contacts (rising edges).
+
+    Parameters
+    ----------
+    result : RunResult
+
+    Returns
+    -------
+    dict
+        The figures above plus isolator, road, speed, duration, step, algorithm, wall time,
+        real-time factor and whether the run is partial.
+    """
     from stretcher_fmi.comfort.evaluate import isolation_efficiency, weighted_rms
     sc = result.scenario
     t = result.data[:, 0]
@@ -647,8 +817,19 @@ def summarize(result: RunResult) -> dict:
 
 
 def driven_speed(params: dict) -> float | None:
-    """The speed the Road drives at (km/h), as the run sets it (--speed, the road preset, the
-    system's .ssv, else the Road's default); None for a system without a Road (rig, table)."""
+    """The speed the Road drives at (km/h), as the run sets it (the speed_kmh setting, the
+    road preset, the system's .ssv, else the Road's default).
+
+    Parameters
+    ----------
+    params : dict
+        Parameters per instance.
+
+    Returns
+    -------
+    float or None
+        None for a system without a Road (rig, table).
+    """
     if "Road" not in params:
         return None
     from stretcher_fmi.road import Road
