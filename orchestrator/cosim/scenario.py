@@ -47,7 +47,7 @@ class Scenario:
         ------
         InputError
             Naming the parameter: duration or step not positive, speed_kmh outside [1, 250],
-            step > 0.02 s, more than 5e7 steps, duration shorter than one step, a record
+            more than 5e7 steps, duration shorter than one step, a record
             interval shorter than the step.
         """
         for name, value in (("duration", self.duration), ("step", self.step)):
