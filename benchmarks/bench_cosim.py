@@ -180,7 +180,7 @@ def timed_algorithm():
                 a = clock()
                 inst.get_outputs(t1)
                 s[2] += clock() - a
-            for inst in m.feedthrough:
+            for inst in m.feedthrough + m.refreshed:
                 s = self._slot(inst)
                 inst.pull()
                 a = clock()

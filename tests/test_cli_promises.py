@@ -100,7 +100,7 @@ def test_csv_axle_signals_drive_the_floor_at_their_frequency(tmp_path, fmu_paths
     r = _results(out)
     floor = r["Vehicle.floor_az"][r["time"] > 5.0]  # after the integration transient
     spec = np.abs(np.fft.rfft(floor - floor.mean()))
-    f = np.fft.rfftfreq(len(floor), 1e-3)
+    f = np.fft.rfftfreq(len(floor), r["time"][1] - r["time"][0])
     assert f[np.argmax(spec)] == pytest.approx(2.5, abs=0.25)
     assert s["floor"]["aw_z"] > 0
 
@@ -127,7 +127,8 @@ def test_recorded_columns_carry_the_physics(tmp_path, fmu_paths):
     # head a_w with Wj from the head column: the summary's figure, within the evaluation's
     # own tolerance (independent filter: the comfort module's evaluate on the raw column)
     from stretcher_fmi.comfort.evaluate import weighted_rms
-    assert s["head"]["aw_z"] == pytest.approx(weighted_rms(r["Occupant.head_az"], 1000.0, "Wj"),
+    fs = 1.0 / (r["time"][1] - r["time"][0])
+    assert s["head"]["aw_z"] == pytest.approx(weighted_rms(r["Occupant.head_az"], fs, "Wj"),
                                               rel=0.01)
     assert s["head"]["aw_z"] > 0
 

@@ -72,7 +72,7 @@ def test_estimate_is_calibrated_and_the_default_step_within_one_percent(variant,
         rows.append((step, true["deck"], est))
         if variant == "SemiActive" and step > DEFAULT_STEP:
             # the switching skyhook: the linear model sees its tangent only, and says so
-            assert res.summary["coupling_error_lower_bound"] and est < true["deck"], rows
+            assert res.summary["coupling_error_lower_bound"] and abs(est) < abs(true["deck"]), rows
             continue
         assert _calibrated(true["deck"], est), rows
         if step == DEFAULT_STEP:
@@ -82,15 +82,18 @@ def test_estimate_is_calibrated_and_the_default_step_within_one_percent(variant,
     assert all(np.isfinite(r[1]) for r in rows)
 
 
-@pytest.mark.parametrize("variant", ("WireRope", "SemiActive"))
+@pytest.mark.parametrize("variant", ("WireRope", "Damped", "SemiActive"))
 def test_jacobi_gets_its_own_estimate(variant, references, fmu_paths):
     """Jacobi reads every value of the last step, so its error differs from Gauss–Seidel's at
     the same step (WireRope at 1 ms: +0.14 % against −0.02 %); the estimate follows it."""
     ref = references(variant, "gravel")
-    for step in (5e-4, 1e-3):
+    for step in (5e-4, 7.5e-4):  # Jacobi: SemiActive is stable below 0.82 ms
         res = run(Scenario(isolator=variant, duration=DURATION, step=step, algorithm="jacobi"),
                   fmu_paths=fmu_paths)
         true, est = _true_errors(res, ref)["deck"], res.summary["coupling_error_pct"]
+        if variant == "SemiActive":  # the switching skyhook: a lower bound, and marked so
+            assert res.summary["coupling_error_lower_bound"] and abs(est) < abs(true)
+            continue
         assert _calibrated(true, est), (step, true, est)
 
 
@@ -150,7 +153,9 @@ def test_a_step_that_cannot_be_stable_is_refused_before_the_run(tmp_path, fmu_pa
 
 
 def test_a_users_isolator_fmu_has_no_estimate_and_says_why(tmp_path, fmu_paths):
-    fmu = fmu_paths["Damped"]
+    import shutil
+    fmu = tmp_path / "TheirDamper.fmu"
+    shutil.copy(fmu_paths["Damped"], fmu)
     p = run_cli("run", "--isolator-fmu", str(fmu), "--duration", "3", "--no-plots", "--json",
                 "--out", str(tmp_path / "r"))
     assert p.returncode == 0, p.stderr

@@ -51,11 +51,12 @@ def test_no_library_error_names_a_cli_flag():
 
 
 def test_a_library_error_names_the_parameter_and_the_cli_maps_it_to_the_flag():
+    from orchestrator.cosim.scenario import prepare
     with pytest.raises(InputError) as info:
-        Scenario(duration=10.0, step=0.05).check()
+        prepare(Scenario(duration=10.0, step=0.05))
     exc = info.value
-    assert str(exc).startswith("step 0.05 s is too large") and exc.names == ("step",)
-    assert error_line(exc).startswith("--step 0.05 s is too large")
+    assert str(exc).startswith("step 0.05 s cannot be stable") and exc.names == ("step",)
+    assert error_line(exc).startswith("--step 0.05 s cannot be stable")
     # two parameters; a quoted or dotted name and a word that merely contains one stay
     exc = InputError("duration 9 s at step 1 s is more than 5e7 steps; 'step' and x.step",
                      names=("duration", "step"))
@@ -65,8 +66,8 @@ def test_a_library_error_names_the_parameter_and_the_cli_maps_it_to_the_flag():
 
 
 @pytest.mark.parametrize("args, line", [
-    (["run", "--step", "0.05", "--duration", "1"], "error: --step 0.05 s is too large"),
-    (["run", "--duration", "0.0005"], "error: --duration 0.0005 s is shorter than one --step 0.001 s"),
+    (["run", "--step", "0.05", "--duration", "1"], "error: --step 0.05 s cannot be stable"),
+    (["run", "--duration", "0.0005"], "error: --duration 0.0005 s is shorter than one --step 0.002 s"),
     (["rig", "--freqs", "0.5:20:1"], "error: --freqs N must be in [2, 200], got 1"),
     # the parameter quoted as the component names it stays; the settings it came from are flags
     (["run", "--duration", "0.05"], "parameter 'duration' = 0.05 is outside its range [0.1, "

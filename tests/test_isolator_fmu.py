@@ -151,8 +151,9 @@ def test_an_undefined_unit_is_one_line(example_fmu, tmp_path):
 
 
 def test_the_flag_works_in_compare_rig_shock_and_export(example_fmu, tmp_path, fmu_paths):
+    implicit = [a for i in range(1, 5) for a in ("--set", f"Occupant.coupling_c{i}={C['cz']}")]
     p = run_cli("compare", "Damped", "--isolator-fmu", str(example_fmu), "--duration", "2",
-                "--out", str(tmp_path / "c"), "--json", *_sets({**K, **C}))
+                "--out", str(tmp_path / "c"), "--json", *_sets({**K, **C}), *implicit)
     assert p.returncode == 0, p.stderr
     rep = json.loads(p.stdout)
     assert set(rep["variants"]) == {"Damped", "LinearMountIsolator.fmu"}

@@ -209,7 +209,7 @@ def test_fmu_step_resolves_the_fastest_coupled_mode(fmu_paths, monkeypatch):
     from orchestrator.studies.screen import LinearChain, stable_step
     from stretcher_fmi.errors import DivergenceError, InputError
     explicit = {"Isolator.cz": 4000.0, **{f"Occupant.coupling_c{i}": 0.0 for i in range(1, 5)}}
-    sc = Scenario(isolator="TwoStage", duration=1.5, overrides=explicit)
+    sc = Scenario(isolator="TwoStage", duration=1.5, step=1e-3, overrides=explicit)
     _, params = prepare(sc, check_step=False)
     rate = float(np.abs(LinearChain(params, "TwoStage").eigenvalues()).max())
     assert rate == pytest.approx(4 * 4000.0 * 0.95 ** 2 / 12.0, rel=0.02)
@@ -224,7 +224,8 @@ def test_fmu_step_resolves_the_fastest_coupled_mode(fmu_paths, monkeypatch):
     sc.step = 5e-4
     assert np.isfinite(run(sc, fmu_paths=fmu_paths).summary["deck"]["aw_z"])
     monkeypatch.undo()
-    implicit = Scenario(isolator="TwoStage", duration=1.5, overrides={"Isolator.cz": 4000.0})
+    implicit = Scenario(isolator="TwoStage", duration=1.5, step=1e-3,
+                        overrides={"Isolator.cz": 4000.0})
     _, params = prepare(implicit)
     assert stable_step(params, "TwoStage", 1e-3) == 1e-3
     assert np.isfinite(run(implicit, fmu_paths=fmu_paths).summary["deck"]["aw_z"])

@@ -28,8 +28,8 @@ def _params(isolator="WireRope", road="gravel", duration=1.0, **overrides):
     return parameters_for(load_system(sc), sc)
 
 
-def _master(fmu_paths, duration, signals=RECORDED):
-    sc = Scenario(duration=duration)
+def _master(fmu_paths, duration, signals=RECORDED, step=1e-3):
+    sc = Scenario(duration=duration, step=step)
     system = load_system(sc)
     master = Master(system, fmu_paths)
     for s in signals:

@@ -2,7 +2,7 @@
 others equal individual runs; several failures in one process do not crash it; Ctrl-C keeps
 the results so far (marked partial, exit code 130); result files are written atomically.
 
-Faults injected: divergence (a 1e8 N/m isolator), a Fatal fmi2SetReal (a fixed parameter
+Faults injected: a step the chain's model refuses (a 1e8 N/m isolator), a Fatal fmi2SetReal (a fixed parameter
 set while running: pythonfmu's exception path), a NaN fed into an FMU (fmi2Discard), an exception in the master loop, a native crash of a worker, a hang,
 KeyboardInterrupt at a communication point, SIGINT to `run` and to `compare`.
 """
@@ -22,15 +22,15 @@ import pytest
 from orchestrator.cli.cmd_compare import NOT_RUN, sweep
 from orchestrator.cosim.faults import Inject, RaiseAt, SetFixed
 from orchestrator.cosim.observers import Observer
-from orchestrator.cosim.scenario import Scenario, run
+from orchestrator.cosim.scenario import DEFAULT_STEP, Scenario, run
 from stretcher_fmi.errors import SimulationError
 
 pytestmark = pytest.mark.slow  # system-level: FMU runs (fast tier: -m 'not slow')
 
 ROOT = Path(__file__).resolve().parents[1]
-VOLATILE = {"wall_time_s", "realtime_factor"}
+VOLATILE = {"wall_time_s", "realtime_factor", "coupling_estimate_s"}
 
-# within its range, but ω·h ≈ 2 at h = 1 ms (115 kg, rigid patient): the isolator diverges
+# within its range, but ω·h ≈ 2 at h = 1 ms (115 kg, rigid patient): the step is refused
 STIFF = {"Isolator.kz": "1e8", "Occupant.patient_model": "0"}
 
 
@@ -67,7 +67,9 @@ class Hang(Observer):
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
-def test_sweep_with_a_diverging_candidate_finishes_the_others(jobs, individual):
+def test_sweep_with_a_refused_candidate_finishes_the_others(jobs, individual):
+    """A candidate whose step the chain's model shows cannot be stable (a 1e8 N/m mount) is
+    refused before it runs, with the reason; the others run as they would alone."""
     cases = dict(good_cases())
     cases["stiff"] = Scenario(isolator="WireRope", duration=1.0, overrides=STIFF)
     cases = {k: cases[k] for k in ("damped", "stiff", "twostage-90kg")}
@@ -75,8 +77,7 @@ def test_sweep_with_a_diverging_candidate_finishes_the_others(jobs, individual):
     assert list(res) == list(cases)
     reason = res["stiff"]
     assert isinstance(reason, str)
-    # names the component, the call, the time and the problem
-    for word in ("Isolator", "fmi2DoStep", "t=", "runaway", "smaller --step"):
+    for word in ("cannot be stable", "--step", "WireRope", "s is stable"):
         assert word in reason, reason
     for k in ("damped", "twostage-90kg"):
         same_result(res[k], individual[k])
@@ -144,10 +145,10 @@ def in_process_sweep(kind):
 
 
 def test_several_failures_in_one_process_do_not_crash_it(fmu_paths):
-    """jobs=1 in this process (isolate=False): four divergences and four failed steps
-    (fmi2Discard) in a row, then a good run."""
+    """jobs=1 in this process (isolate=False): four refused candidates (steps that cannot be
+    stable) and four failed steps (fmi2Discard) in a row, then a good run."""
     res = in_process_sweep("diverge,nan")
-    assert all("Isolator fmi2DoStep" in res[f"diverge{i}"] for i in range(4)), res
+    assert all("cannot be stable" in res[f"diverge{i}"] for i in range(4)), res
     assert all("fmi2DoStep t=0.2 s Discard" in res[f"nan{i}"] for i in range(4)), res
     assert res["ok"] == pytest.approx(0.5)
 
@@ -181,7 +182,7 @@ def test_keyboard_interrupt_at_a_step_keeps_the_samples_so_far(fmu_paths):
                observers=[RaiseAt(0.4)])
     assert part.partial and part.summary["partial"] and not full.partial
     n = len(part.data)
-    assert part.data[-1, 0] == pytest.approx(0.4) and n == 401
+    assert part.data[-1, 0] == pytest.approx(0.4) and n == round(0.4 / DEFAULT_STEP) + 1
     np.testing.assert_array_equal(part.data, full.data[:n])
     assert part.summary["duration_s"] == pytest.approx(0.4)
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from orchestrator.cosim.scenario import DEFAULT_STEP
 from conftest import run_cli
 
 pytestmark = pytest.mark.slow
@@ -59,7 +60,7 @@ def test_a_folder_another_live_run_writes_is_refused(tmp_path, fmu_paths):
     assert len(second.stderr.strip().splitlines()) == 1
     assert "being written by another run" in second.stderr and str(first.pid) in second.stderr
     assert first.wait(timeout=300) == 0, first.stderr.read()
-    assert _rows_consistent(out / "results.csv") == 15000 + 1  # t = 0 … 15 s, one writer
+    assert _rows_consistent(out / "results.csv") == round(15 / DEFAULT_STEP) + 1  # t = 0 … 15 s, one writer
     assert not (out / ".stretcher-fmi.lock").exists()
     # and once it is done, the folder is free again
     third = run_cli("run", "--duration", "1", "--no-plots", "--out", str(out), cwd=tmp_path)
@@ -73,7 +74,7 @@ def test_runs_started_together_without_out_get_folders_of_their_own(tmp_path, fm
     folders = sorted((tmp_path / "runs").iterdir())
     assert len(folders) == 3
     for f in folders:
-        assert _rows_consistent(f / "results.csv") == 2001
+        assert _rows_consistent(f / "results.csv") == round(2 / DEFAULT_STEP) + 1
         _listed_files_exist_and_only_they(f)
 
 
@@ -89,7 +90,7 @@ def test_a_rerun_leaves_no_file_of_the_earlier_run(tmp_path, fmu_paths):
     assert (out / "notes.txt").read_text() == "the user's own file"  # never ours to remove
     s = json.loads((out / "summary.json").read_text())
     assert s["files"] == ["results.csv", "summary.json"] and s["partial"] is False
-    assert _rows_consistent(out / "results.csv") == 1001
+    assert _rows_consistent(out / "results.csv") == round(1 / DEFAULT_STEP) + 1
 
 
 # ---- signals ------------------------------------------------------------------------------
@@ -105,7 +106,7 @@ def test_a_stop_signal_keeps_the_results_so_far(sig, code, tmp_path, fmu_paths):
     s = _listed_files_exist_and_only_they(out)
     assert s["partial"] is True and 0 < s["duration_s"] < 60
     n = _rows_consistent(out / "results.csv")
-    assert n == pytest.approx(s["duration_s"] * 1000 + 1, abs=1)
+    assert n == pytest.approx(s["duration_s"] / DEFAULT_STEP + 1, abs=1)
     assert not (out / ".stretcher-fmi.lock").exists()
 
 

@@ -91,10 +91,10 @@ def test_pit_mirrors_the_bump_on_a_linear_table(fmu_paths):
 
 
 @pytest.mark.parametrize("kw, msg", [({"profile": "ramp"}, "unknown profile"),
-                                     ({"height_mm": 0.0}, "--height"),
-                                     ({"height_mm": -5.0}, "--height"),
-                                     ({"speed_kmh": 0.0}, "--speed"),
-                                     ({"length_m": 0.0}, "--length"),
+                                     ({"height_mm": 0.0}, "height_mm"),
+                                     ({"height_mm": -5.0}, "height_mm"),
+                                     ({"speed_kmh": 0.0}, "speed_kmh"),
+                                     ({"length_m": 0.0}, "length_m"),
                                      ({"shape": "square"}, "unknown shape")])
 def test_bad_shock_inputs(kw, msg):
     with pytest.raises(InputError, match=msg):

@@ -144,6 +144,8 @@ def soak_fmu(name, mode, n):
 
 def _defaults_after_reset(inst, cls, params):
     inst.reset()
+    # FMI 2.0 §4.2.4: variables are read from initialisation mode on, not in 'instantiated'
+    inst.enter_initialization(0.0, 1.0)
     vr = [inst.variables[k].valueReference for k in params]
     got = inst.slave.getReal(vr)
     return got == [cls.parameter_spec(k).default for k in params]

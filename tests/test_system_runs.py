@@ -66,13 +66,17 @@ def test_semiactive_deck_has_no_switching_noise_above_the_road_band(fmu_paths):
     with jumps in its first derivative) and sits 60 dB under the floor's peak up to 250 Hz.
     The valve's 15 ms lag makes the force C¹: f^-6, and 80 dB under the peak."""
     rigid = {"Occupant.patient_model": 0}  # one mass on the mounts: the damper's law alone
-    real = run(Scenario(isolator="SemiActive", duration=4.0, overrides=rigid), fmu_paths=fmu_paths)
-    ideal = run(Scenario(isolator="SemiActive", duration=4.0,
+    # recorded at 1 kHz: the spectrum is read up to 250 Hz
+    real = run(Scenario(isolator="SemiActive", duration=4.0, step=1e-3, overrides=rigid),
+               fmu_paths=fmu_paths)
+    ideal = run(Scenario(isolator="SemiActive", duration=4.0, step=1e-3,
                          overrides={**rigid, "Isolator.valve_tau": 0.0}), fmu_paths=fmu_paths)
     slope, ratio = _above_band(real)
     slope0, ratio0 = _above_band(ideal)
     assert slope < -5.0 and ratio < 1e-7, (slope, ratio)
-    assert slope0 > -4.5 and ratio0 > 3e-7, (slope0, ratio0)  # the law that drew the noise
+    # the law that drew the noise (2.9e-7 with the deck's damping taken implicitly, 4e-7
+    # explicit: the smoother coupling passes less of the corner on)
+    assert slope0 > -4.5 and ratio0 > 2e-7, (slope0, ratio0)
     # and the comfort figure is the same physics (in-band the valve changes little)
     assert real.summary["deck"]["aw_z"] == pytest.approx(ideal.summary["deck"]["aw_z"], rel=0.05)
 
@@ -119,7 +123,7 @@ def test_another_master_runs_the_exported_ssp_like_our_jacobi(tmp_path, fmu_path
     from stretcher_fmi.comfort.evaluate import weighted_rms
     duration, step = 6.0, 1e-3
     ssp = export(Scenario(duration=duration), tmp_path / "sys.ssp")
-    ours = run(Scenario(duration=duration, algorithm="jacobi"), fmu_paths=fmu_paths)
+    ours = run(Scenario(duration=duration, step=step, algorithm="jacobi"), fmu_paths=fmu_paths)
     runner = {"libcosim": run_libcosim, "ecos": run_ecos}[master]
     theirs = runner(ssp, step, duration, ["Occupant.deck_az"])
     a_ours = weighted_rms(ours.column("Occupant.deck_az"), 1 / step, "Wk")
@@ -149,7 +153,7 @@ def test_default_patient_rides_on_its_cushion_not_with_the_deck(fmu_paths):
     from orchestrator.studies.shock import simulate
     from stretcher_fmi.comfort.evaluate import weighted_rms
     duration = 8.0
-    summary = run(Scenario(duration=duration), fmu_paths=fmu_paths).summary
+    summary = run(Scenario(duration=duration, step=1e-3), fmu_paths=fmu_paths).summary
     system, params = prepare(Scenario(duration=duration))
     signals = [f"Occupant.top{i}_{q}z" for i in range(1, 5) for q in ("", "v")]
     cols, data = simulate(system, params, duration, 1e-3, signals)

@@ -41,6 +41,8 @@ def linear_chain(system, params: dict, algorithm: str):
 
 
 def _linear_chain(system, params: dict, algorithm: str):
+    import warnings
+
     from stretcher_fmi.linear_chain import LinearChain
     if algorithm not in ("gauss-seidel", "jacobi"):
         return None, f"no model of the '{algorithm}' algorithm"
@@ -54,7 +56,9 @@ def _linear_chain(system, params: dict, algorithm: str):
     if params.get("Vehicle", {}).get("excitation_mode", 0) == 1:
         return None, "the Vehicle replays axle motion (excitation_mode 1)"
     try:
-        return LinearChain(params, iso, moving=True), None
+        with warnings.catch_warnings():  # design warnings: shown once, by the runner
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return LinearChain(params, iso, moving=True), None
     except (InputError, np.linalg.LinAlgError) as exc:
         return None, str(exc)
 

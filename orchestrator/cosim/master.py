@@ -615,9 +615,9 @@ class GaussSeidel:
             Wired and initialised.
         """
         src = exchange_plan(m.sources)
-        # a refreshed source already holds the inputs of t (set at the end of the last step)
-        self._pre = [(inst, f.pull, *f.set_inputs) for inst, f in src
-                     if f.set_inputs is not None and inst not in m.refreshed]
+        # a refreshed source got the inputs of t at the end of the last step; they are set
+        # again, since an observer may have changed Y since (a fault injection does)
+        self._pre = [(inst, f.pull, *f.set_inputs) for inst, f in src if f.set_inputs is not None]
         self._steps = [(inst, *inst.fast_calls().do_step) for inst in m.instances]
         self._post = [(inst, *f.get_outputs) for inst, f in src if f.get_outputs is not None]
         self._feed = exchange_plan(m.feedthrough + m.refreshed)

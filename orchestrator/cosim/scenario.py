@@ -253,7 +253,9 @@ def _coupling_tangents(system, params, user) -> None:
     mine = user.get("Occupant", {})
     if any(k.startswith("coupling_") for k in mine):
         return
-    _, c = vertical_tangents(iso_source, params["Isolator"], moving=True)
+    with warnings.catch_warnings():  # the design warnings are shown once, by design_warnings
+        warnings.simplefilter("ignore", RuntimeWarning)
+        _, c = vertical_tangents(iso_source, params["Isolator"], moving=True)
     for i in range(ports.N_MOUNTS):
         params["Occupant"][f"coupling_c{i + 1}"] = max(0.0, c[i])
 
@@ -620,7 +622,9 @@ def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResu
         for s in signals:
             master.request(s)
         with warnings.catch_warnings():  # the same design warnings again from in-process FMUs
-            warnings.filterwarnings("ignore", category=RuntimeWarning, module="stretcher_fmi")
+            # (an FMU's physics is its own package sfmi_<id>_<hash>, fmu_build.bundle_name)
+            warnings.filterwarnings("ignore", category=RuntimeWarning,
+                                    module=r"(stretcher_fmi|sfmi_\w+)\b")
             master.initialize(system.start_time, system.start_time + scenario.duration, scenario.step, params)
         rest = check_at_rest(master, params, scenario)
         _warn_once(rest)
@@ -652,9 +656,10 @@ def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResu
 
 # variants whose law switches, so that the linear model of the coupling sees only its tangent
 SWITCHING = {"SemiActive": "the skyhook switches its damper between c_min and c_max, which the "
-                           "linearised chain does not see: it under-estimates above 2 ms "
-                           "(measured on gravel: 2.5 ms +0.37 % against −0.01 %, 4 ms +1.6 % "
-                           "against +0.07 %)"}
+                           "linearised chain does not see: it under-estimates above 2 ms with "
+                           "Gauss–Seidel and at any step with Jacobi (measured on gravel: "
+                           "2.5 ms +0.37 % against −0.01 %, 4 ms +1.6 % against +0.07 %; "
+                           "Jacobi 0.75 ms −0.94 % against +0.04 %)"}
 
 
 def coupling_summary(system, params: dict, scenario: Scenario, road, contacts: int = 0) -> dict:
@@ -677,10 +682,11 @@ def coupling_summary(system, params: dict, scenario: Scenario, road, contacts: i
     if chain.isolator in SWITCHING:
         out["coupling_error_lower_bound"] = True
         out["coupling_error_note"] = SWITCHING[chain.isolator]
-    if chain.isolator in SWITCHING and scenario.step > DEFAULT_STEP:
+    if chain.isolator in SWITCHING and (scenario.step > DEFAULT_STEP
+                                        or scenario.algorithm == "jacobi"):
         out["coupling_warning"] = (f"step {scenario.step:g} s: the coupling error estimate of "
-                                   f"{chain.isolator} ({est['deck']:+.2f} %) is a lower bound "
-                                   f"above {DEFAULT_STEP:g} s; {SWITCHING[chain.isolator]}")
+                                   f"{chain.isolator} ({est['deck']:+.2f} %) is a lower bound; "
+                                   f"{SWITCHING[chain.isolator]}")
     elif abs(est["deck"]) > ERROR_WARN_PCT:
         better = step_for(chain, R, scenario.step, scenario.algorithm)
         hint = (f"step {better:g} s keeps it within {ERROR_WARN_PCT:g} %" if better else
