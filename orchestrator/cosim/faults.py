@@ -121,6 +121,8 @@ class Inject(Observer):
     """At the first communication point t >= at_time, set output `label` ("Instance.var",
     which must be connected or requested) to `value` in the master's buffer."""
 
+    writes_outputs = True
+
     def __init__(self, label: str, at_time: float, value: float = float("nan")):
         """Parameters
         ----------

@@ -615,12 +615,25 @@ class GaussSeidel:
             Wired and initialised.
         """
         src = exchange_plan(m.sources)
-        # a refreshed source got the inputs of t at the end of the last step; they are set
-        # again, since an observer may have changed Y since (a fault injection does)
-        self._pre = [(inst, f.pull, *f.set_inputs) for inst, f in src if f.set_inputs is not None]
+        self._pre_all = [(inst, f.pull, *f.set_inputs) for inst, f in src
+                         if f.set_inputs is not None]
+        # a refreshed source got the inputs of t at the end of the last step: set again only
+        # when an observer may have changed Y since (a fault injection does, ``observe``)
+        self._pre_held = [p for p in self._pre_all if p[0] not in m.refreshed]
+        self._pre = self._pre_all
         self._steps = [(inst, *inst.fast_calls().do_step) for inst in m.instances]
         self._post = [(inst, *f.get_outputs) for inst, f in src if f.get_outputs is not None]
         self._feed = exchange_plan(m.feedthrough + m.refreshed)
+
+    def observe(self, observers) -> None:
+        """Skip the refreshed sources' repeated fmi2SetReal unless an observer writes Y.
+
+        Parameters
+        ----------
+        observers : list of Observer
+        """
+        writes = any(getattr(o, "writes_outputs", False) for o in observers)
+        self._pre = self._pre_all if writes else self._pre_held
 
     def step(self, m: "Master", t: float, h: float) -> None:
         """One communication step from t to t + h.
@@ -912,6 +925,9 @@ class Master:
             raise InputError(f"duration {self.stop_time - self.start_time:g} s is shorter than one step {self.h:g} s")
         for obs in observers:
             obs.start(self)
+        observe = getattr(self.algorithm, "observe", None)
+        if observe is not None:
+            observe(observers)
         step = self.algorithm.step
         samplers = [obs.sample for obs in observers]
         t0, h = self.start_time, self.h

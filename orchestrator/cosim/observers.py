@@ -19,7 +19,10 @@ from stretcher_fmi.errors import DivergenceError
 
 # ---- observers ----------------------------------------------------------------------------
 class Observer:
-    """Base observer: every hook does nothing unless overridden."""
+    """Base observer: every hook does nothing unless overridden. One that changes the
+    master's Y between steps sets ``writes_outputs`` (the algorithm then re-reads it)."""
+
+    writes_outputs = False
 
     def start(self, master: "Master") -> None:
         """Once, after initialisation, before the first step.

@@ -50,9 +50,11 @@ import numpy as np
 
 from . import ports
 from .component import Component, Param, Port, State
+from .implicit_coupling import implicit_step_matrix
 from .layout import DEFAULT_MOUNTS, LinearSteppingMixin, mount_layout_params, static_mount_loads
 
 N = ports.N_MOUNTS
+_frombuffer = np.frombuffer
 _FORCES = ports.mount_forces("force")
 _TOP = ports.mount_motion("top")
 _ACC = ["deck_ax", "deck_ay", "deck_az", "pelvis_ax", "pelvis_ay", "pelvis_az",
@@ -346,7 +348,6 @@ class Occupant(LinearSteppingMixin, Component):
         return self._implicit_step_outputs(h, u)
 
     def _implicit_step_outputs(self, h, u):
-        from .implicit_coupling import implicit_step_matrix
         e = self._implicit.get(h)
         if e is None:
             if len(self._implicit) >= self._LIN_CACHE_SIZE:
@@ -361,7 +362,7 @@ class Occupant(LinearSteppingMixin, Component):
             qp = (self._L @ np.asarray(self.x)).tolist()
         else:
             qp = self._q_prev
-        r = dot(np.frombuffer(pack(*self.x, *u, *up, *qp, 1.0))).tolist()
+        r = dot(_frombuffer(pack(*self.x, *u, *up, *qp, 1.0))).tolist()
         self._q_prev = r[ny:nq]
         self.x = r[:n]
         self._commit_lazy(u, h)
