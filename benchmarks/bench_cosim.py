@@ -154,6 +154,10 @@ def timed_algorithm():
         def __init__(self):
             self.acc = {}
 
+        def observe(self, observers):
+            """The step below skips the refreshed sources' repeated set, as production does
+            when no observer writes Y."""
+
         def _slot(self, inst):
             s = self.acc.get(inst.name)
             if s is None:
@@ -164,6 +168,8 @@ def timed_algorithm():
             # the order of GaussSeidel.step, one timer pair around each FMI call
             t1 = t + h
             for inst in m.sources:
+                if inst in m.refreshed:  # holds the inputs of t since the last step's end
+                    continue
                 s = self._slot(inst)
                 inst.pull()
                 a = clock()
