@@ -684,9 +684,11 @@ def coupling_summary(system, params: dict, scenario: Scenario, road, contacts: i
         out["coupling_error_note"] = SWITCHING[chain.isolator]
     if chain.isolator in SWITCHING and (scenario.step > DEFAULT_STEP
                                         or scenario.algorithm == "jacobi"):
-        out["coupling_warning"] = (f"step {scenario.step:g} s: the coupling error estimate of "
-                                   f"{chain.isolator} ({est['deck']:+.2f} %) is a lower bound; "
-                                   f"{SWITCHING[chain.isolator]}")
+        out["coupling_warning"] = (f"step {scenario.step:g} s ({scenario.algorithm}): the coupling "
+                                   f"error estimate of {chain.isolator} ({est['deck']:+.2f} % on "
+                                   f"deck a_w,z) is a lower bound: the linearised chain does not "
+                                   f"see the skyhook's switching (summary.json "
+                                   f"coupling_error_note)")
     elif abs(est["deck"]) > ERROR_WARN_PCT:
         better = step_for(chain, R, scenario.step, scenario.algorithm)
         hint = (f"step {better:g} s keeps it within {ERROR_WARN_PCT:g} %" if better else
