@@ -97,14 +97,15 @@ def test_a_rerun_leaves_no_file_of_the_earlier_run(tmp_path, fmu_paths):
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 130)])
 def test_a_stop_signal_keeps_the_results_so_far(sig, code, tmp_path, fmu_paths):
     out = tmp_path / "r"
-    p = _start("run", "--duration", "60", "--out", out, cwd=tmp_path)
+    # a drive far longer than the wait: at the 2 ms default 60 s take about 6 s
+    p = _start("run", "--duration", "300", "--out", out, cwd=tmp_path)
     time.sleep(6.0)  # FMUs loaded, some seconds simulated
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
     assert p.returncode == code, err
     assert "results so far kept" in err and "Traceback" not in err
     s = _listed_files_exist_and_only_they(out)
-    assert s["partial"] is True and 0 < s["duration_s"] < 60
+    assert s["partial"] is True and 0 < s["duration_s"] < 300
     n = _rows_consistent(out / "results.csv")
     assert n == pytest.approx(s["duration_s"] / DEFAULT_STEP + 1, abs=1)
     assert not (out / ".stretcher-fmi.lock").exists()
