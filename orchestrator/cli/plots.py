@@ -67,7 +67,9 @@ def psd_axes(ax, curves: list, reference, nyquist: float) -> None:
     band = (f_ref >= WK_BAND[0]) & (f_ref <= min(WK_BAND[1], nyquist))
     edge = content_edge(f_ref[band], p_ref[band]) if band.any() else WK_BAND[1]
     hi = min(WK_BAND[1], nyquist, max(1.25 * edge, 2.0 * WK_SENSITIVE[1]))
-    top = max(float(p[(f >= WK_BAND[0]) & (f <= hi)].max()) for f, p in curves)
+    # a record cut short (a stopped compare) may have no PSD bin inside the band
+    shown = [p[(f >= WK_BAND[0]) & (f <= hi)] for f, p in curves]
+    top = max((float(s.max()) for s in shown if s.size), default=0.0)
     top = top if top > 0.0 else 1e-30  # an all-zero record: an empty but valid log axis
     ax.set_xlim(WK_BAND[0], hi)
     ax.set_ylim(top / PSD_RANGE, 2.0 * top)
