@@ -187,3 +187,21 @@ def test_isolator_curves_put_the_limiter_in_the_legend():
     for ax in (axf, axk):
         assert "limiter stops ±20 mm" in _legend(ax)
     assert any(t.startswith("linear, same sag") for t in _legend(axk))
+
+
+def test_psd_axes_takes_a_curve_with_no_bin_in_the_band():
+    """A variant of a compare stopped after a fraction of a second has a PSD too coarse to
+    have a bin inside the Wk band: the overlay's axes come from the other curves (it raised
+    "zero-size array to reduction operation maximum" before)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from orchestrator.cli.plots import psd_axes
+    fig, ax = plt.subplots()
+    full = (np.linspace(0.0, 100.0, 401), np.full(401, 2e-3))
+    short = (np.array([0.0, 150.0]), np.array([1.0, 1.0]))  # no bin in 0.5-80 Hz
+    psd_axes(ax, [full, short], full, 250.0)
+    assert ax.get_ylim()[1] == 2.0 * 2e-3
+    plt.close(fig)
