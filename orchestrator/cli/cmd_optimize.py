@@ -36,9 +36,9 @@ def register(sub) -> None:
                         "'-mount2_dy' mirrors a linked parameter; integer parameters such as "
                         "mount4_active=0:1 are rounded)")
     p.add_argument("--objective", default="efficiency-gravel,efficiency-asphalt", metavar="LIST",
-                   help="comma list of efficiency-ROAD, pelvis-aw, deck-aw, vdv, stroke, static, "
-                        "shock (a metric without -ROAD is the worst over --roads); default "
-                        "efficiency-gravel,efficiency-asphalt")
+                   help="comma list of efficiency-ROAD, pelvis-efficiency, pelvis-aw, head-aw, "
+                        "deck-aw, vdv, stroke, power, static, shock (a metric without -ROAD is "
+                        "the worst over --roads); default efficiency-gravel,efficiency-asphalt")
     p.add_argument("--roads", default=None, metavar="LIST",
                    help="random roads of the metrics without a road (default: the roads the "
                         "objectives name, else gravel)")
@@ -46,6 +46,13 @@ def register(sub) -> None:
                    help="largest static deflection under the patient (default 30; inf: none)")
     p.add_argument("--check-bump", action="store_true",
                    help="also require no limiter contact on the default bump")
+    p.add_argument("--masses", type=_masses, default=None, metavar="KG,KG,...",
+                   help="judge every design over these patient masses: each metric is its "
+                        "worst case over them (static deflection at the heaviest), e.g. "
+                        "--masses 50,75,110 (default: the one patient of the scenario, 75 kg)")
+    p.add_argument("--quantile", type=float, default=None, metavar="Q",
+                   help="with --masses: optimise the Q-quantile of the unfavourable tail "
+                        "instead of the worst case (0 < Q <= 0.5; 0.5 = the median patient)")
     p.add_argument("--pop", type=int, default=16, help="population size (default 16)")
     p.add_argument("--gens", type=int, default=8, help="generations (default 8)")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
@@ -83,6 +90,17 @@ def _limit(text: str) -> float:
     return value
 
 
+def _masses(text: str) -> tuple:
+    import argparse
+    try:
+        masses = tuple(float(m) for m in text.split(",") if m.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a comma list of masses in kg") from None
+    if not masses:
+        raise argparse.ArgumentTypeError("name at least one patient mass in kg")
+    return masses
+
+
 def config_from_args(args):
     from ..cosim.scenario import prepare
     from ..studies.optimize import OptimizeConfig, parse_objectives, parse_var
@@ -98,7 +116,7 @@ def config_from_args(args):
         duration=args.duration, step=args.step, overrides=tuple(sorted(overrides.items())),
         max_static_mm=args.max_static_mm, check_bump=args.check_bump, pop=args.pop,
         gens=args.gens, seed=args.seed, screen=args.screen, rerun=args.rerun,
-        speed_kmh=args.speed)
+        speed_kmh=args.speed, masses=args.masses or (), quantile=args.quantile)
     spec = config.spec()
     for road in spec.roads + (("bump",) if spec.bump else ()):  # input errors before any run
         # the FMU step of each design is chosen by the study (design_eval.fmu_step)
@@ -161,6 +179,12 @@ def print_report(rep: dict) -> None:
     print(f"{cfg['algorithm']} on {cfg['isolator']}: {rep['generations_done']} generations x "
           f"{cfg['pop']}, {rep['n_evaluations']} designs evaluated ({rep['n_feasible']} feasible, "
           f"{rep['n_failed']} failed) on {rep['executor']}, {rep['wall_s']:.0f} s")
+    if cfg.get("masses"):
+        how = (f"the {cfg['quantile']:g}-quantile of the unfavourable tail" if cfg["quantile"]
+               else "the worst case")
+        print(f"robust: every figure is {how} over patients "
+              f"{', '.join(f'{m:g}' for m in cfg['masses'])} kg (static deflection at the "
+              f"heaviest)")
     if rep["failures"]:
         print(f"failed designs (penalised): {rep['failures'][0]['error']}"
               + (f" (+{len(rep['failures']) - 1} more)" if len(rep["failures"]) > 1 else ""))

@@ -172,6 +172,7 @@ FLAGS = {
     "seed": "--seed", "screen": "--screen", "max_static_mm": "--max-static-mm",
     "resume": "--resume", "jobs": "--jobs", "scheduler": "--scheduler", "out": "--out",
     "fs": "--fs", "time_column": "--time-column", "columns": "--column",
+    "masses": "--masses", "quantile": "--quantile",
 }
 
 

@@ -29,13 +29,18 @@ apply to Vehicle and Occupant too (scenario._share_layout). Integer and boolean 
 
 Objectives (``parse_objectives``): METRIC[-ROAD] with METRIC one of ``METRICS``; ROAD a
 random road (gravel, asphalt, A..H). Without a road a metric is the worst over the study
-roads: the lowest efficiency, the highest a_w, VDV or stroke.
+roads: the lowest efficiency, the highest a_w, VDV or stroke. Patient metrics beside the
+deck's: pelvis a_w (Wk) and its isolation efficiency against the floor, head a_w (Wj, ISO
+2631-1 Table 2 for a recumbent person); "power" is the mean actuator power (0 W passive).
+
+Robust evaluation (issue 18): with ``EvalSpec.masses`` every design is driven once per patient
+mass and each metric is its worst case (or a stated quantile) over them (``robust``).
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -60,6 +65,14 @@ class EvalSpec:
     bump_duration: float = 5.0
     skip_static_mm: float | None = None
     speed_kmh: float | None = None   # None: each road preset's speed
+    masses: tuple = ()               # patient masses (kg) to judge over; (): the scenario's
+    quantile: float | None = None    # None: worst case over the masses (robust.aggregate)
+
+    def at_mass(self, mass: float) -> "EvalSpec":
+        """The same study for one patient mass (the Occupant's patient_mass fixed)."""
+        ov = tuple((k, v) for k, v in self.overrides if k != "Occupant.patient_mass")
+        return replace(self, overrides=ov + (("Occupant.patient_mass", float(mass)),),
+                       masses=())
 
     def scenario(self, road: str, design: dict, duration: float | None = None):
         from ..cosim.scenario import Scenario
@@ -117,10 +130,28 @@ def road_metrics(drive: _Drive, clearance_m: float) -> dict:
                            ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az"))
     aw_f, aw_d = weighted_rms(floor, fs, "Wk"), weighted_rms(deck, fs, "Wk")
     aw_p = weighted_rms(pelvis, fs, "Wk")
+    head = drive.get("Occupant.head_az")
     stroke, contacts = _travel(drive, clearance_m)
+    power, peak = _actuator_power(drive)
     return {"efficiency_pct": isolation_efficiency(aw_d, aw_f), "aw_floor": aw_f, "aw_deck": aw_d,
-            "aw_pelvis": aw_p, "vdv_pelvis": float(vdv(apply_weighting(pelvis, fs, "Wk"), fs)),
-            "stroke_mm": stroke * 1e3, "contacts": contacts}
+            "aw_pelvis": aw_p, "pelvis_efficiency_pct": isolation_efficiency(aw_p, aw_f),
+            "aw_head": None if head is None else weighted_rms(head, fs, "Wj"),
+            "vdv_pelvis": float(vdv(apply_weighting(pelvis, fs, "Wk"), fs)),
+            "stroke_mm": stroke * 1e3, "contacts": contacts, "power_w": power,
+            "peak_power_w": peak}
+
+
+def _actuator_power(drive: _Drive) -> tuple[float, float]:
+    """(mean, peak) of the power the support's actuators deliver, summed over the mounts
+    (``Isolator.actuator{i}_power``, W, positive = supplied); an energy-absorbing actuator is
+    not credited (a damper or a regenerating drive does not pay for the others), so the mean
+    is of the positive part. 0 W for a support without actuators."""
+    parts = [drive.get(f"Isolator.actuator{i}_power") for i in range(1, 5)]
+    parts = [p for p in parts if p is not None]
+    if not parts:
+        return 0.0, 0.0
+    total = np.sum(parts, axis=0)
+    return float(np.mean(np.maximum(total, 0.0))), float(np.max(np.abs(total)))
 
 
 def _travel(drive: _Drive, clearance_m: float) -> tuple[float, int]:
@@ -160,11 +191,54 @@ def static_state(spec: EvalSpec, design: dict) -> tuple[float, float]:
     iso.check_consistency()
     sags = [s for s, on in zip(iso.static_sag(), iso._is_active) if on]
     clearance = iso.p["limiter_clearance"] if iso.p["limiter_enabled"] else math.inf
-    return max(sags) * 1e3, clearance * 1e3
+    return max(sags) * 1e3 + 0.0, clearance * 1e3  # + 0.0: a levelled mount's −0 reads 0
 
 
 def evaluate(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -> dict:
-    """Evaluate one design (module docstring); never raises for a failing design."""
+    """Evaluate one design (module docstring); never raises for a failing design. With
+    ``spec.masses`` the design is judged over those patients (``robust``): "conditions" holds
+    each mass's evaluation, "roads", "bump" and "static_mm" their worst case (or quantile)."""
+    if not spec.masses:
+        return _evaluate_one(design, spec, fmu_paths)
+    from .robust import aggregate
+    t0 = time.perf_counter()
+    out = {"design": dict(design), "backend": spec.backend, "ok": True, "error": None,
+           "skipped": False, "static_mm": math.nan, "clearance_mm": math.nan,
+           "roads": {}, "bump": None, "notes": [], "masses": list(spec.masses),
+           "quantile": spec.quantile, "conditions": []}
+    # every mass's static check first: a design too soft for the heaviest patient is not driven
+    try:
+        statics = [static_state(spec.at_mass(m), design) for m in spec.masses]
+    except (StretcherError, ArithmeticError, ValueError, RuntimeError,
+            np.linalg.LinAlgError) as exc:
+        out["ok"] = False
+        out["error"] = f"{type(exc).__name__}: " + " ".join(str(exc).split())
+        out["wall_s"] = time.perf_counter() - t0
+        return out
+    out["static_mm"] = max(s for s, _ in statics)
+    out["clearance_mm"] = statics[0][1]
+    if spec.skip_static_mm is not None and out["static_mm"] > spec.skip_static_mm:
+        out["skipped"] = True
+        out["wall_s"] = time.perf_counter() - t0
+        return out
+    for m in spec.masses:
+        one = _evaluate_one(design, replace(spec.at_mass(m), skip_static_mm=None), fmu_paths)
+        out["conditions"].append({"patient_mass": m, "ok": one["ok"], "error": one["error"],
+                                  "static_mm": one["static_mm"], "roads": one["roads"],
+                                  "bump": one["bump"]})
+        out["notes"] += [f"{m:g} kg: {n}" for n in one["notes"]]
+        if not one["ok"]:
+            out["ok"] = False
+            out["error"] = f"patient {m:g} kg: {one['error']}"
+            break
+    if out["ok"]:
+        out.update(aggregate(out["conditions"], spec.quantile))
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def _evaluate_one(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -> dict:
+    """One design at the scenario's one patient (module docstring)."""
     t0 = time.perf_counter()
     out = {"design": dict(design), "backend": spec.backend, "ok": True, "error": None,
            "skipped": False, "static_mm": math.nan, "clearance_mm": math.nan,
@@ -231,6 +305,9 @@ METRICS = {
     "efficiency": (+1, "%", "road", "efficiency_pct"),
     "deck-aw": (-1, "m/s²", "road", "aw_deck"),
     "pelvis-aw": (-1, "m/s²", "road", "aw_pelvis"),
+    "pelvis-efficiency": (+1, "%", "road", "pelvis_efficiency_pct"),
+    "head-aw": (-1, "m/s²", "road", "aw_head"),
+    "power": (-1, "W", "road", "power_w"),
     "vdv": (-1, "m/s^1.75", "road", "vdv_pelvis"),
     "stroke": (-1, "mm", "road", "stroke_mm"),
     "static": (-1, "mm", "static", "static_mm"),

@@ -1,12 +1,14 @@
 """Isolator design optimisation (issue 6, item 1): design variables, objectives and
-constraints over ``design_eval.evaluate``, solved by pymoo's GA (one objective) or NSGA-II
+constraints over ``design_eval.evaluate`` (optionally robust: over several patient masses,
+their worst case or a stated quantile, ``robust``), solved by pymoo's GA (one objective) or NSGA-II
 (several, a Pareto front), resumable from a checkpoint.
 
 Design variables and objectives: ``design_eval.parse_var`` / ``parse_objectives``.
 Maximised metrics are negated for pymoo; every value reported is in its natural sense and unit.
 
 Constraints g ≤ 0 (normalised): static sag ≤ max_static_mm (default 30 mm, the thesis's
-objection to its 2737 N/m optimum); peak stroke on every road ≤ limiter clearance; with
+objection to its 2737 N/m optimum; the heaviest patient's with masses); peak stroke on every
+road ≤ limiter clearance and no limiter contact there; with
 check_bump the same on the default bump (no limiter contact). A design violating the static
 limit is not driven (design_eval: its objectives are irrelevant to pymoo's feasibility-first
 ranking). A failed design (divergence, refused parameters) gets F = PENALTY, g = PENALTY and
@@ -62,8 +64,20 @@ class OptimizeConfig:
     screen: str | None = None        # None: evaluate through the FMUs
     rerun: int = 3                   # designs re-run through the FMUs after a screen
     speed_kmh: float | None = None
+    masses: tuple = ()               # patient masses judged over (robust); (): the scenario's
+    quantile: float | None = None    # None: the worst case over the masses
 
     def __post_init__(self):
+        from .robust import check_masses, check_quantile
+        if self.masses:
+            self.masses = check_masses(self.masses)
+            if any(k == "Occupant.patient_mass" for k, _ in self.overrides):
+                raise InputError("masses: Occupant.patient_mass is also fixed by --set; name "
+                                 "the patients once", names=("masses",))
+        self.quantile = check_quantile(self.quantile)
+        if self.quantile is not None and len(self.masses) < 2:
+            raise InputError("quantile: needs two or more patient masses to take a quantile of",
+                             names=("quantile",))
         if not self.variables:
             raise InputError("variables: name at least one design variable", names=("variables",))
         if self.pop < 2 or self.gens < 1:
@@ -86,7 +100,8 @@ class OptimizeConfig:
         skip = self.max_static_mm if math.isfinite(self.max_static_mm) else None
         return EvalSpec(isolator=self.isolator, roads=tuple(self.roads), duration=self.duration,
                         step=self.step, overrides=tuple(self.overrides), backend=backend,
-                        bump=bump, skip_static_mm=skip, speed_kmh=self.speed_kmh)
+                        bump=bump, skip_static_mm=skip, speed_kmh=self.speed_kmh,
+                        masses=tuple(self.masses), quantile=self.quantile)
 
     def n_constraints(self) -> int:
         return 2 + int(self.check_bump)
@@ -121,7 +136,11 @@ def objectives_and_constraints(config: OptimizeConfig, res: dict):
         g += [0.0] * (nc - 1)
         return np.full(len(config.objectives), PENALTY), np.array(g)
     stroke = max(r["stroke_mm"] for r in res["roads"].values()) if res["roads"] else 0.0
-    g.append(stroke / clr - 1.0 if math.isfinite(clr) else -1.0)
+    g_road = stroke / clr - 1.0 if math.isfinite(clr) else -1.0
+    contacts = sum(r.get("contacts") or 0 for r in res["roads"].values())
+    # no limiter contact on a random road, even where the peak stroke (from the drive's first
+    # sample) stays inside the clearance: the limiter's own contact signal decides
+    g.append(max(g_road, 1e-3 * contacts) if contacts else g_road)
     if config.check_bump:
         g.append(res["bump"]["stroke_mm"] / clr - 1.0 if math.isfinite(clr) else -1.0)
     F = [-o.sense * o.value(res, config.roads) for o in config.objectives]
@@ -351,6 +370,7 @@ def report(state: State, executor=None, complete: bool = True, reruns: dict | No
             return None
         out = {o.name: o.value(res, config.roads) for o in config.objectives}
         out.update(static_mm=res["static_mm"], feasible=feasible(config, res),
+                   worst_mass=res.get("worst_mass"),
                    stroke_mm=max((r["stroke_mm"] for r in res["roads"].values()), default=None),
                    roads=res["roads"], bump=res["bump"], ok=res["ok"], error=res["error"])
         return out
@@ -365,6 +385,7 @@ def report(state: State, executor=None, complete: bool = True, reruns: dict | No
                    "overrides": dict(config.overrides), "max_static_mm": config.max_static_mm,
                    "check_bump": config.check_bump, "pop": config.pop, "gens": config.gens,
                    "seed": config.seed, "screen": config.screen,
+                   "masses": list(config.masses), "quantile": config.quantile,
                    "algorithm": "GA" if len(config.objectives) == 1 else "NSGA-II"},
         "executor": executor.describe() if executor is not None else None,
         "complete": complete, "generations_done": len(state.generations),
