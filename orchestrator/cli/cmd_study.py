@@ -1,4 +1,5 @@
-"""`stretcher-fmi study thesis`: the thesis's design sequence as one command (orchestrator.studies.thesis)."""
+"""`stretcher-fmi study thesis|design`: the thesis's design sequence (orchestrator.studies.thesis)
+or the robust design of a support for every patient (orchestrator.studies.design_study)."""
 from __future__ import annotations
 
 import sys
@@ -6,36 +7,71 @@ import sys
 from ..files import ResultFolder, to_json
 from .common import add_jobs_arguments, add_output_arguments
 
+STEPS = {"thesis": 14, "design": 12}
+
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "study", help="reproduce the thesis's design sequence and write a report",
+        "study", help="reproduce the thesis's design sequence, or design a support that holds "
+                      "for every patient; writes a report",
         description="study thesis: baseline wire rope -> wire-rope optimisation -> spring + "
                     "damper K-C matching -> the four two-stage schemes -> semi-active -> "
                     "QZS and self-levelling -> shock study of the finalists -> the thesis "
                     "number by number (every quantitative statement beside ours with the "
                     "reason for the difference, the readings it leaves open driven side by "
                     "side, its optimisations re-run, a one-at-a-time sensitivity of our "
-                    "assumed parameters); writes report.md, study.json and PNG figures to "
-                    "--out.")
-    p.add_argument("which", choices=["thesis"], help="the study to run")
+                    "assumed parameters). "
+                    "study design: per class of support (passive, adjustable passive, "
+                    "semi-active, active) every variant optimised for its worst patient "
+                    "(--masses, both roads, the bump; static deflection <= 30 mm at the "
+                    "heaviest, stroke within the limiter clearance), the best verified "
+                    "through the FMUs, its +-20 % sensitivity, and the verdict against the "
+                    "targets (>= 30 % passive and adjustable, >= 45 % semi-active, the active "
+                    "bound reported) with the physics where one is missed. "
+                    "Both write report.md, study.json and PNG figures to --out.")
+    p.add_argument("which", choices=["thesis", "design"], help="the study to run")
     p.add_argument("--quick", action="store_true",
-                   help="reduced budget (5 s drives, tiny populations): a few minutes")
+                   help="reduced budget (short drives, tiny populations): a few minutes "
+                        "(design: under 10 min with --jobs 2)")
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
+    p.add_argument("--masses", default="50,75,110", metavar="KG,KG,...",
+                   help="design: patient masses every design is judged over (default "
+                        "50,75,110: the patients an ambulance stretcher carries)")
+    p.add_argument("--quantile", type=float, default=None, metavar="Q",
+                   help="design: judge the Q-quantile of the unfavourable tail over the "
+                        "patients instead of the worst case (0 < Q <= 0.5)")
     add_jobs_arguments(p, "local processes (default 1)",
                        scheduler="evaluate on a Dask distributed cluster")
-    add_output_arguments(p, json="print the checks (incl. the thesis table) as JSON")
+    add_output_arguments(p, json="print the checks (thesis table / design verdicts) as JSON")
     p.set_defaults(func=main)
+
+
+def _design_inputs(args):
+    """Patient masses and quantile checked before any work (one line, exit 2)."""
+    from stretcher_fmi.errors import InputError
+
+    from ..studies.robust import check_masses, check_quantile
+    try:
+        masses = tuple(float(m) for m in args.masses.split(",") if m.strip())
+    except ValueError:
+        raise InputError(f"masses: '{args.masses}' is not a comma list of masses in kg",
+                         names=("masses",)) from None
+    masses = check_masses(masses)
+    q = check_quantile(args.quantile)
+    if q is not None and len(masses) < 2:
+        raise InputError("quantile: needs two or more patient masses", names=("quantile",))
+    return masses, q
 
 
 def main(args) -> int:
     from tqdm import tqdm
 
     from ..studies.scaleout import make_executor
-    from ..studies.thesis import run_thesis_study
-    from ..studies.thesis_report import write_report
+    design = args.which == "design"
+    if design:
+        masses, quantile = _design_inputs(args)
     out = ResultFolder(args.out, "study").claim().path
-    bar = tqdm(total=14, desc="study", unit="step", file=sys.stderr, leave=False,
+    bar = tqdm(total=STEPS[args.which], desc="study", unit="step", file=sys.stderr, leave=False,
                disable=args.json or not sys.stderr.isatty())
 
     def progress(msg):
@@ -45,13 +81,28 @@ def main(args) -> int:
             print(f"study: {msg}", file=sys.stderr, flush=True)
     try:
         with make_executor(args.jobs, args.scheduler) as ex:
-            study = run_thesis_study(args.quick, ex, args.seed, progress)
+            if design:
+                from ..studies.design_study import run_design_study
+                study = run_design_study(args.quick, ex, args.seed, progress, masses, quantile)
+            else:
+                from ..studies.thesis import run_thesis_study
+                study = run_thesis_study(args.quick, ex, args.seed, progress)
     finally:
         bar.close()
-    res = write_report(study, out)
-    if args.json:
-        print(to_json(res["checks"]))
+    if design:
+        from ..studies.design_report import write_report
+        res = write_report(study, out)
+        checks = res["verdicts"]
+        summary = (out / "report.md").read_text().split("## Every variant")[0]
+        summary = summary.split("## The answer")[-1].strip()
     else:
-        print((out / "report.md").read_text().split("## Checks")[-1].strip())
+        from ..studies.thesis_report import write_report
+        res = write_report(study, out)
+        checks = res["checks"]
+        summary = (out / "report.md").read_text().split("## Checks")[-1].strip()
+    if args.json:
+        print(to_json(checks))
+    else:
+        print(summary)
         print(f"report: {res['report']}")
     return 0

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
@@ -188,7 +189,9 @@ def static_state(spec: EvalSpec, design: dict) -> tuple[float, float]:
     system, params = prepare(sc, check_step=False)
     cls = physics_class(system.elements["Isolator"].source)
     iso = cls(**params["Isolator"])
-    iso.check_consistency()
+    with warnings.catch_warnings():  # a design outside a working range is judged by its drive
+        warnings.simplefilter("ignore", RuntimeWarning)
+        iso.check_consistency()
     sags = [s for s, on in zip(iso.static_sag(), iso._is_active) if on]
     clearance = iso.p["limiter_clearance"] if iso.p["limiter_enabled"] else math.inf
     return max(sags) * 1e3 + 0.0, clearance * 1e3  # + 0.0: a levelled mount's −0 reads 0

@@ -65,6 +65,7 @@ class OptimizeConfig:
     rerun: int = 3                   # designs re-run through the FMUs after a screen
     speed_kmh: float | None = None
     masses: tuple = ()               # patient masses judged over (robust); (): the scenario's
+    start: tuple = ()                # ((key, value), ...): one design the first generation holds
     quantile: float | None = None    # None: the worst case over the masses
 
     def __post_init__(self):
@@ -120,6 +121,16 @@ def decode(config: OptimizeConfig, x) -> dict:
     return design
 
 
+def encode(config: OptimizeConfig, design: dict) -> np.ndarray:
+    """The variables' values of a design (the inverse of ``decode``; a variable the design
+    does not name sits at the middle of its bounds)."""
+    x = []
+    for var in config.variables:
+        key, sign = var.keys[0]
+        x.append(sign * float(design[key]) if key in design else 0.5 * (var.lo + var.hi))
+    return np.clip(np.array(x), [v.lo for v in config.variables], [v.hi for v in config.variables])
+
+
 def _key(design: dict) -> tuple:
     return tuple(sorted((k, round(float(v), 12)) for k, v in design.items()))
 
@@ -168,16 +179,30 @@ def _algorithm(config: OptimizeConfig):
     xu = np.array([v.bounds[1] for v in config.variables])
     problem = Problem(n_var=len(xl), n_obj=len(config.objectives),
                       n_ieq_constr=config.n_constraints(), xl=xl, xu=xu)
+    sampling = _StartedLHS(encode(config, dict(config.start))) if config.start else LHS()
     if len(config.objectives) == 1:
         from pymoo.algorithms.soo.nonconvex.ga import GA
         from pymoo.operators.selection.tournament import TournamentSelection
-        algo = GA(pop_size=config.pop, sampling=LHS(), eliminate_duplicates=True,
+        algo = GA(pop_size=config.pop, sampling=sampling, eliminate_duplicates=True,
                   selection=TournamentSelection(func_comp=_tournament))
     else:
         from pymoo.algorithms.moo.nsga2 import NSGA2
-        algo = NSGA2(pop_size=config.pop, sampling=LHS(), eliminate_duplicates=True)
+        algo = NSGA2(pop_size=config.pop, sampling=sampling, eliminate_duplicates=True)
     algo.setup(problem, termination=("n_gen", config.gens), seed=config.seed, verbose=False)
     return algo
+
+
+def _StartedLHS(x0):
+    """pymoo's Latin hypercube with its first sample replaced by a known design (e.g. the
+    variant's defaults), so a small budget never reports worse than the starting point."""
+    from pymoo.operators.sampling.lhs import LHS
+
+    class StartedLHS(LHS):
+        def _do(self, problem, n_samples, *args, **kwargs):
+            X = super()._do(problem, n_samples, *args, **kwargs)
+            X[0] = x0
+            return X
+    return StartedLHS()
 
 
 @dataclass
@@ -402,7 +427,9 @@ def report(state: State, executor=None, complete: bool = True, reruns: dict | No
                          "feasible": feasible(config, r),
                          **{o.name: o.value(r, config.roads) for o in config.objectives},
                          **{f"efficiency-{rd}": r["roads"][rd]["efficiency_pct"]
-                            for rd in r.get("roads", {})}}
+                            for rd in r.get("roads", {})},
+                         "power_w": max((x.get("power_w") or 0.0 for x in r["roads"].values()),
+                                        default=None) if r.get("roads") else None}
                         for k, r in enumerate(state.evaluations)],
         "history": [_gen_best(config, state, g) for g in range(len(state.generations))],
     }

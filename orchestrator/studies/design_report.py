@@ -1,0 +1,245 @@
+"""The report of `study design` (orchestrator.studies.design_study): report.md, study.json and
+the figures (``design_figures``), with the verdict per class against ``TARGETS``.
+
+Where a class misses its target the report says by how much and names the physics:
+
+- a linear passive mount must carry the heaviest patient within the static limit, so its
+  stiffness is at least k = (m_deck + m_max)·g / (n·δ_max) per mount and the lightest
+  patient rides at f_n = √(g·(m_deck + m_max) / (δ_max·(m_deck + m_min))) / 2π. Below √2·f_n
+  a spring–damper mount transmits at least 1:1 whatever its damping (|T| ≥ 1 for
+  f/f_n ≤ √2), so the share s of the Wk-weighted floor variance below √2·f_n passes at least
+  unchanged and η ≤ (1 − √s)·100 % even if everything above it were removed; the best
+  damping of a single-degree-of-freedom mount at that f_n on the measured floor spectrum gives
+  the sharper figure (``passive_bound``; heave only: pitch and the patient's modes add);
+- otherwise the constraint that binds the recommended design (static deflection at the
+  heaviest patient, stroke on the bump or the roads against the limiter clearance) is named
+  with its margin (``binding``).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..files import write_json
+from .design_study import LIMIT_MM, ROADS, TARGETS, _eta
+
+CLASS_ORDER = ("passive", "adjustable passive", "semi-active", "active")
+
+
+def passive_bound(floor_f, floor_psd, m_deck: float, m_min: float, m_max: float,
+                  limit_mm: float = LIMIT_MM, g: float = 9.81) -> dict:
+    """The heave bound on a linear passive mount's η (module docstring) from a floor PSD:
+    the share of the Wk-weighted floor variance below √2·f_n (transmitted at least 1:1), and
+    the best η a single-degree-of-freedom spring–damper at that f_n reaches on this floor
+    over damping ratios 0.02–3, |T|² = (1 + (2ζr)²) / ((1 − r²)² + (2ζr)²)."""
+    from stretcher_fmi.comfort.weighting import magnitude
+    f = np.asarray(floor_f, float)
+    w = magnitude("Wk", f) ** 2 * np.asarray(floor_psd, float)
+    fn = math.sqrt(g * (m_deck + m_max) / (limit_mm * 1e-3 * (m_deck + m_min))) / (2 * math.pi)
+    total = np.trapezoid(w, f)
+    if not total > 0:
+        return {"fn_lightest_hz": fn, "isolation_from_hz": math.sqrt(2.0) * fn,
+                "share_below": math.nan, "eta_bound_pct": math.nan, "eta_sdof_best_pct": math.nan,
+                "zeta_best": math.nan}
+    below = f < math.sqrt(2.0) * fn
+    share = float(np.trapezoid(w[below], f[below]) / total)
+    r = f / fn
+    best, zeta_best = -math.inf, math.nan
+    for zeta in np.geomspace(0.02, 3.0, 60):
+        t2 = (1 + (2 * zeta * r) ** 2) / ((1 - r ** 2) ** 2 + (2 * zeta * r) ** 2)
+        eta = (1.0 - math.sqrt(np.trapezoid(w * t2, f) / total)) * 100.0
+        if eta > best:
+            best, zeta_best = eta, float(zeta)
+    return {"fn_lightest_hz": fn, "isolation_from_hz": math.sqrt(2.0) * fn, "share_below": share,
+            "eta_bound_pct": (1.0 - math.sqrt(share)) * 100.0, "eta_sdof_best_pct": best,
+            "zeta_best": zeta_best}
+
+
+def binding(res: dict, limit_mm: float = LIMIT_MM) -> str:
+    """Which constraint the design sits at, with its margin."""
+    clr = res["clearance_mm"]
+    road_stroke = max(r["stroke_mm"] for r in res["roads"].values())
+    bump = (res.get("bump") or {}).get("stroke_mm", 0.0)
+    parts = [(res["static_mm"] / limit_mm, f"static deflection {res['static_mm']:.1f} of "
+                                           f"{limit_mm:g} mm at the heaviest patient"),
+             (bump / clr, f"bump stroke {bump:.1f} of {clr:g} mm limiter clearance"),
+             (road_stroke / clr, f"road stroke {road_stroke:.1f} of {clr:g} mm")]
+    use, text = max(parts)
+    return text + (" (binding)" if use > 0.9 else " (largest use of a limit)")
+
+
+def verdicts(study: dict) -> dict:
+    """Per class: the recommended design, its worst-case figures, target, met, gap, why."""
+    out = {}
+    m_deck = 40.0
+    masses = study["masses"]
+    for cls in CLASS_ORDER:
+        rec = study["recommended"].get(cls)
+        target = TARGETS[cls]
+        if rec is None:
+            out[cls] = {"variant": None, "target_pct": target, "met": False,
+                        "why": "no design of this class met the constraints on the screen"}
+            continue
+        res = rec["fmu"]
+        eta = {r: res["roads"][r]["efficiency_pct"] for r in ROADS} if res.get("ok") else {}
+        worst = min(eta.values()) if eta else math.nan
+        v = {"variant": rec["variant"], "design": rec["design"], "fmu_ok": bool(res.get("ok")),
+             "error": res.get("error"), "eta_pct": eta, "worst_eta_pct": worst,
+             "worst_mass": res.get("worst_mass"), "feasible": rec["feasible"],
+             "pelvis_eta_pct": {r: res["roads"][r]["pelvis_efficiency_pct"] for r in eta},
+             "head_aw": {r: res["roads"][r]["aw_head"] for r in eta},
+             "static_mm": res.get("static_mm"), "clearance_mm": res.get("clearance_mm"),
+             "road_stroke_mm": max((res["roads"][r]["stroke_mm"] for r in eta), default=None),
+             "bump_stroke_mm": (res.get("bump") or {}).get("stroke_mm"),
+             "power_w": max((res["roads"][r]["power_w"] for r in eta), default=None),
+             "target_pct": target, "screened_eta_pct": _eta(rec["screened"])}
+        v["met"] = bool(target is None or (rec["feasible"] and worst >= target))
+        v["gap_points"] = None if target is None else worst - target
+        if res.get("ok"):
+            v["binding"] = binding(res)
+        if cls == "passive" and target is not None and not v["met"]:
+            d = rec.get("detail") or {}
+            gravel = (d.get("roads") or {}).get("gravel") or {}
+            if "psd_floor" in gravel:
+                b = passive_bound(gravel["f"], gravel["psd_floor"], m_deck, min(masses),
+                                  max(masses))
+                v["physics"] = b
+                v["why"] = (f"a linear mount carrying {max(masses):g} kg within {LIMIT_MM:g} mm "
+                            f"puts the {min(masses):g} kg patient at f_n ≥ "
+                            f"{b['fn_lightest_hz']:.2f} Hz; below √2·f_n = "
+                            f"{b['isolation_from_hz']:.2f} Hz no spring-damper isolates "
+                            f"({100 * b['share_below']:.0f} % of the Wk-weighted gravel floor "
+                            f"variance lies there), and a heave-only spring-damper at that f_n "
+                            f"reaches at best {b['eta_sdof_best_pct']:.0f} % on this floor "
+                            f"(zeta {b['zeta_best']:.2f}): the static limit, not the "
+                            f"optimiser, holds a linear passive mount below the target")
+        if "why" not in v and not v["met"]:
+            v["why"] = v.get("binding") or v.get("error") or "see the variants table"
+        out[cls] = v
+    return out
+
+
+def _f(x, fmt="{:.1f}"):
+    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
+
+
+def _design(d: dict | None) -> str:
+    return ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in (d or {}).items())
+
+
+def markdown(study: dict, ver: dict, figs: dict) -> str:
+    b = study["budget"]
+    how = (f"the {study['quantile']:g}-quantile of the unfavourable tail" if study["quantile"]
+           else "the worst case")
+    L = ["# Design study: a stretcher support for every patient", "",
+         f"Budget {b['name']} ({b['duration']:g} s drives), seed {study['seed']}, "
+         f"{study['executor']}. Every figure is {how} over patients "
+         f"{', '.join(f'{m:g}' for m in study['masses'])} kg × gravel and asphalt, the bump "
+         f"included; static deflection at the heaviest patient ≤ {LIMIT_MM:g} mm, stroke within "
+         f"the limiter clearance, no limiter contact on the roads. Figures are the FMU chain's "
+         f"unless marked screened.", "", "## The answer", "",
+         "| class | design | worst η gravel / asphalt (%) | target | met | pelvis η worst (%) "
+         "| head a_w Wj (m/s²) | static (mm) | stroke road / bump (mm) | power (W) |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for cls in CLASS_ORDER:
+        v = ver[cls]
+        if v["variant"] is None:
+            L.append(f"| {cls} | none feasible | n/a | {_f(v['target_pct'], '≥ {:g} %')} | no "
+                     f"| n/a | n/a | n/a | n/a | n/a |")
+            continue
+        e, p, h = v["eta_pct"], v["pelvis_eta_pct"], v["head_aw"]
+        tgt = "reported (the bound)" if v["target_pct"] is None else f"≥ {v['target_pct']:g} %"
+        met = "—" if v["target_pct"] is None else (
+            "yes" if v["met"] else f"no ({v['gap_points']:+.1f} points)")
+        L.append(f"| {cls} | **{v['variant']}**: {_design(v['design'])} | "
+                 f"{_f(e.get('gravel'))} / {_f(e.get('asphalt'))} | {tgt} | {met} | "
+                 f"{_f(min(p.values()) if p else None)} | "
+                 f"{_f(max(h.values()) if h else None, '{:.3f}')} | {_f(v['static_mm'])} | "
+                 f"{_f(v['road_stroke_mm'])} / {_f(v['bump_stroke_mm'])} of "
+                 f"{_f(v['clearance_mm'], '{:g}')} | {_f(v['power_w'])} |")
+    L += ["", "Why a target is missed, or what holds each design:", ""]
+    for cls in CLASS_ORDER:
+        v = ver[cls]
+        text = v.get("why") if not v["met"] else v.get("binding", "")
+        worst = v.get("worst_mass") or {}
+        who = (" Worst patient: " + ", ".join(f"{r} {m:g} kg" for r, m in worst.items()) + "."
+               if worst else "")
+        L.append(f"- **{cls}**: {text}.{who}")
+    L += ["", "## Every variant", "",
+          "| class | variant | screen | best screened design | worst η screened (%) | "
+          "worst η FMU (%) | static (mm) | feasible (FMU) |", "|---|---|---|---|---|---|---|---|"]
+    verified = {c["variant"]: c for c in study["candidates"]}
+    for variant, run in study["runs"].items():
+        rep = run["report"]
+        best = rep["best"][0] if rep["best"] else None
+        c = verified.get(variant)
+        L.append(f"| {run['class']} | {variant} | {run['screen']} | "
+                 f"{_design(best['design']) if best else 'none feasible'} | "
+                 f"{_f(_eta(best['screen']) if best else None)} | "
+                 f"{_f(_eta(c['fmu']) if c else None)} | "
+                 f"{_f(c['fmu'].get('static_mm') if c else None)} | "
+                 f"{('yes' if c['feasible'] else 'no') if c else 'not verified'} |")
+    L += ["", "## Sensitivity of the recommended designs (±20 % in each parameter, screened)", ""]
+    for cls in CLASS_ORDER:
+        rec = study["recommended"].get(cls)
+        if not rec:
+            continue
+        s = rec["sensitivity"]
+        L += [f"**{cls}: {rec['variant']}** (worst η {_f(s['worst_eta'])} % on the {s['screen']} "
+              f"screen)", "", "| parameter | −20 % | +20 % |", "|---|---|---|"]
+        by = {}
+        for r in s["rows"]:
+            cell = (f"{_f(r['delta_eta'], '{:+.1f}')} points"
+                    + ("" if r["feasible"] else " (infeasible)"))
+            by.setdefault(r["parameter"], {})[r["factor"]] = cell
+        for name, cells in by.items():
+            L.append(f"| {name} | {cells.get(0.8, 'n/a')} | {cells.get(1.2, 'n/a')} |")
+        L.append("")
+    L += ["## Figures", ""]
+    for key, path in figs.items():
+        L.append(f"![{key}]({Path(path).name})")
+    return "\n".join(L) + "\n"
+
+
+def front_points(study: dict) -> list[dict]:
+    """Every screened design of every variant, with the recommendations marked (FMU figures)."""
+    pts = []
+    rec = {r["variant"]: r for r in study["recommended"].values()}
+    for variant, run in study["runs"].items():
+        for e in run["report"]["evaluations"]:
+            if not e["feasible"]:
+                continue
+            pts.append({"class": run["class"], "variant": variant, "label": variant,
+                        "worst_eta": e.get("efficiency"), "static_mm": e["static_mm"],
+                        "power_w": e.get("power_w", 0.0), "recommended": False})
+    for variant, r in rec.items():
+        res = r["fmu"]
+        if res.get("ok"):
+            pts.append({"class": r["class"], "variant": variant, "label": f"{variant} (FMU)",
+                        "worst_eta": _eta(res), "static_mm": res["static_mm"],
+                        "power_w": max(x["power_w"] for x in res["roads"].values()),
+                        "recommended": True})
+    return pts
+
+
+def write_report(study: dict, out: Path) -> dict:
+    from . import design_figures as df
+    out = Path(out)
+    ver = verdicts(study)
+    recs = [study["recommended"][c] for c in CLASS_ORDER if c in study["recommended"]]
+    details = [r["detail"] for r in recs]
+    labels = [f"{r['class']}: {r['variant']} ({r['detail_mass']:g} kg)" for r in recs]
+    figs = {"front": df.front_figure(front_points(study), out / "front.png",
+                                     target_pct=TARGETS["passive"],
+                                     semi_target_pct=TARGETS["semi-active"], limit_mm=LIMIT_MM)}
+    if details:
+        figs["transmissibility"] = df.transmissibility_figure(details, labels,
+                                                              out / "transmissibility.png")
+        figs["psd"] = df.psd_figure(details, labels, out / "psd.png")
+        figs["bump"] = df.bump_figure(details, labels, out / "bump.png")
+    md = markdown(study, ver, figs)
+    (out / "report.md").write_text(md)
+    write_json(out / "study.json", {**study, "verdicts": ver})
+    return {"report": out / "report.md", "figures": figs, "verdicts": ver}
