@@ -8,9 +8,8 @@ Where a class misses its target the report says by how much and names the physic
   patient rides at f_n = √(g·(m_deck + m_max) / (δ_max·(m_deck + m_min))) / 2π. Below √2·f_n
   a spring–damper mount transmits at least 1:1 whatever its damping (|T| ≥ 1 for
   f/f_n ≤ √2), so the share s of the Wk-weighted floor variance below √2·f_n passes at least
-  unchanged and η ≤ (1 − √s)·100 % even if everything above it were removed; the best
-  damping of a single-degree-of-freedom mount at that f_n on the measured floor spectrum gives
-  the sharper figure (``passive_bound``; heave only: pitch and the patient's modes add);
+  unchanged and η ≤ (1 − √s)·100 % even if everything above it were removed
+  (``passive_bound``; a heave argument: pitch and the patient's modes add to it);
 - otherwise the constraint that binds the recommended design (static deflection at the
   heaviest patient, stroke on the bump or the roads against the limiter clearance) is named
   with its margin (``binding``).
@@ -31,30 +30,19 @@ CLASS_ORDER = ("passive", "adjustable passive", "semi-active", "active")
 def passive_bound(floor_f, floor_psd, m_deck: float, m_min: float, m_max: float,
                   limit_mm: float = LIMIT_MM, g: float = 9.81) -> dict:
     """The heave bound on a linear passive mount's η (module docstring) from a floor PSD:
-    the share of the Wk-weighted floor variance below √2·f_n (transmitted at least 1:1), and
-    the best η a single-degree-of-freedom spring–damper at that f_n reaches on this floor
-    over damping ratios 0.02–3, |T|² = (1 + (2ζr)²) / ((1 − r²)² + (2ζr)²)."""
+    the lightest patient's f_n under the stiffness the heaviest needs within the static
+    limit, and the share of the Wk-weighted floor variance below √2·f_n, which any
+    spring–damper transmits at least 1:1 (|T|² = (1 + (2ζr)²) / ((1 − r²)² + (2ζr)²) ≥ 1
+    for r ≤ √2, every ζ)."""
     from stretcher_fmi.comfort.weighting import magnitude
     f = np.asarray(floor_f, float)
     w = magnitude("Wk", f) ** 2 * np.asarray(floor_psd, float)
     fn = math.sqrt(g * (m_deck + m_max) / (limit_mm * 1e-3 * (m_deck + m_min))) / (2 * math.pi)
     total = np.trapezoid(w, f)
-    if not total > 0:
-        return {"fn_lightest_hz": fn, "isolation_from_hz": math.sqrt(2.0) * fn,
-                "share_below": math.nan, "eta_bound_pct": math.nan, "eta_sdof_best_pct": math.nan,
-                "zeta_best": math.nan}
     below = f < math.sqrt(2.0) * fn
-    share = float(np.trapezoid(w[below], f[below]) / total)
-    r = f / fn
-    best, zeta_best = -math.inf, math.nan
-    for zeta in np.geomspace(0.02, 3.0, 60):
-        t2 = (1 + (2 * zeta * r) ** 2) / ((1 - r ** 2) ** 2 + (2 * zeta * r) ** 2)
-        eta = (1.0 - math.sqrt(np.trapezoid(w * t2, f) / total)) * 100.0
-        if eta > best:
-            best, zeta_best = eta, float(zeta)
+    share = float(np.trapezoid(w[below], f[below]) / total) if total > 0 else math.nan
     return {"fn_lightest_hz": fn, "isolation_from_hz": math.sqrt(2.0) * fn, "share_below": share,
-            "eta_bound_pct": (1.0 - math.sqrt(share)) * 100.0, "eta_sdof_best_pct": best,
-            "zeta_best": zeta_best}
+            "eta_bound_pct": (1.0 - math.sqrt(share)) * 100.0 if math.isfinite(share) else math.nan}
 
 
 def binding(res: dict, limit_mm: float = LIMIT_MM) -> str:
@@ -109,12 +97,12 @@ def verdicts(study: dict) -> dict:
                 v["why"] = (f"a linear mount carrying {max(masses):g} kg within {LIMIT_MM:g} mm "
                             f"puts the {min(masses):g} kg patient at f_n ≥ "
                             f"{b['fn_lightest_hz']:.2f} Hz; below √2·f_n = "
-                            f"{b['isolation_from_hz']:.2f} Hz no spring-damper isolates "
-                            f"({100 * b['share_below']:.0f} % of the Wk-weighted gravel floor "
-                            f"variance lies there), and a heave-only spring-damper at that f_n "
-                            f"reaches at best {b['eta_sdof_best_pct']:.0f} % on this floor "
-                            f"(zeta {b['zeta_best']:.2f}): the static limit, not the "
-                            f"optimiser, holds a linear passive mount below the target")
+                            f"{b['isolation_from_hz']:.2f} Hz a spring-damper transmits at "
+                            f"least 1:1 whatever its damping, and "
+                            f"{100 * b['share_below']:.0f} % of the Wk-weighted gravel floor "
+                            f"variance lies there: η ≤ {b['eta_bound_pct']:.0f} % in heave for "
+                            f"any linear passive mount — the static limit holds it below the "
+                            f"target, not the optimiser")
         if "why" not in v and not v["met"]:
             v["why"] = v.get("binding") or v.get("error") or "see the variants table"
         out[cls] = v
