@@ -34,7 +34,7 @@ def register(sub) -> None:
                    help="reduced budget (short drives, tiny populations): a few minutes "
                         "(design: under 10 min with --jobs 2)")
     p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
-    p.add_argument("--masses", default="50,75,110", metavar="KG,KG,...",
+    p.add_argument("--masses", default=None, metavar="KG,KG,...",
                    help="design: patient masses every design is judged over (default "
                         "50,75,110: the patients an ambulance stretcher carries)")
     p.add_argument("--quantile", type=float, default=None, metavar="Q",
@@ -50,7 +50,14 @@ def _design_inputs(args):
     """Patient masses and quantile checked before any work (one line, exit 2)."""
     from stretcher_fmi.errors import InputError
 
-    from ..studies.robust import check_masses, check_quantile
+    from ..studies.robust import DEFAULT_MASSES, check_masses, check_quantile
+    if args.which != "design":
+        if args.masses is not None or args.quantile is not None:
+            raise InputError("--masses and --quantile belong to `study design`; `study thesis` "
+                             "follows the thesis's one patient")
+        return None, None
+    if args.masses is None:
+        return DEFAULT_MASSES, check_quantile(args.quantile)
     try:
         masses = tuple(float(m) for m in args.masses.split(",") if m.strip())
     except ValueError:
@@ -68,8 +75,7 @@ def main(args) -> int:
 
     from ..studies.scaleout import make_executor
     design = args.which == "design"
-    if design:
-        masses, quantile = _design_inputs(args)
+    masses, quantile = _design_inputs(args)
     out = ResultFolder(args.out, "study").claim().path
     bar = tqdm(total=STEPS[args.which], desc="study", unit="step", file=sys.stderr, leave=False,
                disable=args.json or not sys.stderr.isatty())

@@ -1,0 +1,120 @@
+"""`study design` (issue 18, item 4): the passive heave bound in closed form, the verdicts,
+and the quick study through the CLI as a user runs it."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from orchestrator.studies.design_report import binding, passive_bound, verdicts
+from stretcher_fmi.comfort.weighting import magnitude
+
+from conftest import run_cli
+
+G = 9.81
+
+
+def test_passive_bound_closed_form():
+    """A floor whose Wk-weighted PSD is flat on 0.5–80 Hz: the share below √2·f_n is the
+    length of the band below it over the whole band; f_n is the lightest patient's on the
+    stiffness that holds the heaviest within 30 mm (4 mounts, 40 kg deck)."""
+    f = np.linspace(0.5, 80.0, 200001)
+    psd = 1.0 / magnitude("Wk", f) ** 2
+    b = passive_bound(f, psd, 40.0, 50.0, 110.0, limit_mm=30.0)
+    k = (40.0 + 110.0) * G / 4 / 0.030          # N/m per mount
+    fn = math.sqrt(4 * k / (40.0 + 50.0)) / (2 * math.pi)
+    assert b["fn_lightest_hz"] == pytest.approx(fn, rel=1e-12) and fn == pytest.approx(3.7155, abs=1e-4)
+    share = (math.sqrt(2) * fn - 0.5) / (80.0 - 0.5)
+    assert b["share_below"] == pytest.approx(share, rel=1e-4)
+    assert b["eta_bound_pct"] == pytest.approx((1 - math.sqrt(share)) * 100, rel=1e-4)
+
+
+def _study(eta_passive, eta_semi, static_passive=25.0, bump_stroke=8.0):
+    def res(eta, static, power=0.0):
+        road = {"efficiency_pct": eta, "pelvis_efficiency_pct": eta - 3, "aw_head": 0.3,
+                "stroke_mm": 6.0, "contacts": 0, "power_w": power}
+        return {"ok": True, "static_mm": static, "clearance_mm": 20.0,
+                "roads": {"gravel": dict(road), "asphalt": dict(road, efficiency_pct=eta + 4)},
+                "bump": {"stroke_mm": bump_stroke}, "worst_mass": {"gravel": 50.0}}
+    rec = {"passive": {"class": "passive", "variant": "Damped", "design": {"Isolator.kz": 1.0},
+                       "fmu": res(eta_passive, static_passive), "feasible": True,
+                       "screened": None, "detail": {}},
+           "semi-active": {"class": "semi-active", "variant": "SemiActive", "design": {},
+                           "fmu": res(eta_semi, 10.0), "feasible": True, "screened": None},
+           "active": {"class": "active", "variant": "ActiveSkyhook", "design": {},
+                      "fmu": res(60.0, 0.0, 12.0), "feasible": True, "screened": None}}
+    return {"masses": [50.0, 75.0, 110.0], "recommended": rec}
+
+
+def test_verdicts_targets_gaps_and_the_binding_limit():
+    v = verdicts(_study(eta_passive=24.0, eta_semi=47.5))
+    assert v["passive"]["worst_eta_pct"] == 24.0 and not v["passive"]["met"]
+    assert v["passive"]["gap_points"] == pytest.approx(-6.0)
+    assert v["semi-active"]["met"] and v["semi-active"]["gap_points"] == pytest.approx(2.5)
+    assert v["active"]["met"] and v["active"]["target_pct"] is None  # reported, no target
+    assert v["active"]["power_w"] == 12.0
+    assert v["adjustable passive"]["variant"] is None and not v["adjustable passive"]["met"]
+    # 28 of 30 mm static is the binding limit, not the 8 of 20 mm bump stroke
+    assert "static deflection 28.0 of 30 mm" in binding(_study(24, 47, 28.0)["recommended"]
+                                                         ["passive"]["fmu"])
+    assert "bump stroke 19.0 of 20 mm" in binding(_study(24, 47, 5.0, 19.0)["recommended"]
+                                                   ["passive"]["fmu"])
+
+
+def test_study_input_errors_before_any_work(tmp_path):
+    for extra, needle in ((["design", "--masses", "50,x"], "--masses"),
+                          (["design", "--masses", "20,500"], "500 kg"),
+                          (["design", "--quantile", "0.9"], "--quantile must lie"),
+                          (["thesis", "--masses", "50,75"], "belong to `study design`")):
+        p = run_cli("study", *extra, "--out", str(tmp_path / "s"))
+        assert p.returncode == 2 and needle in p.stderr and p.stderr.count("\n") == 1, p.stderr
+        assert not (tmp_path / "s").exists()
+
+
+@pytest.fixture(scope="module")
+def quick_study(tmp_path_factory, fmu_paths):
+    out = tmp_path_factory.mktemp("design") / "study"
+    p = run_cli("study", "design", "--quick", "--jobs", "2", "--out", str(out), timeout=1500)
+    return out, p
+
+
+@pytest.mark.slow
+def test_quick_design_study_answers_per_class(quick_study):
+    out, p = quick_study
+    assert p.returncode == 0, p.stderr[-2000:]
+    for cls in ("passive", "adjustable passive", "semi-active", "active"):
+        assert f"| {cls} |" in p.stdout
+    doc = json.loads((out / "study.json").read_text())
+    ver = doc["verdicts"]
+    assert doc["masses"] == [50.0, 75.0, 110.0]
+    for name in ("front", "transmissibility", "psd", "bump"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+    for cls, v in ver.items():
+        if v["variant"] is None or not v["fmu_ok"]:
+            continue
+        # the constraints hold on the FMU chain for every patient
+        assert v["static_mm"] <= 30.0 + 1e-6 or not v["feasible"]
+        assert v["bump_stroke_mm"] <= v["clearance_mm"] or not v["feasible"]
+        # the FMU chain agrees with the screen the design was found on
+        assert v["worst_eta_pct"] == pytest.approx(v["screened_eta_pct"], abs=3.0), cls
+    # a passive support draws no power; the active one does
+    assert ver["passive"]["power_w"] == 0.0
+    if ver["active"]["variant"]:
+        assert ver["active"]["power_w"] > 0.0
+
+
+@pytest.mark.slow
+def test_quick_design_study_passive_bound_holds(quick_study):
+    """Physics, not the optimiser: no linear passive (Damped) design the study evaluated within
+    30 mm beats the heave bound computed from the gravel floor spectrum of the run (the floor
+    hardly depends on the support), at its worst patient."""
+    out, p = quick_study
+    assert p.returncode == 0
+    doc = json.loads((out / "study.json").read_text())
+    gravel = doc["recommended"]["passive"]["detail"]["roads"]["gravel"]
+    bound = passive_bound(gravel["f"], gravel["psd_floor"], 40.0, 50.0, 110.0)["eta_bound_pct"]
+    assert 10.0 < bound < 40.0  # the floor's weighted energy sits mostly below 5.3 Hz
+    damped = [e for e in doc["runs"]["Damped"]["report"]["evaluations"]
+              if e["feasible"] and e["static_mm"] <= 30.0]
+    assert damped, "the quick study evaluated no feasible Damped design"
+    assert max(e["efficiency-gravel"] for e in damped) <= bound + 2.0
