@@ -189,6 +189,13 @@ def evaluate(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -> dic
     return out
 
 
+def drive(spec: EvalSpec, road: str, design: dict, fmu_paths: dict | None = None,
+          duration: float | None = None, notes: list | None = None) -> _Drive:
+    """The signals of one drive of a design on `road` through ``spec.backend`` (``t`` and
+    ``get(label)``), for callers that want more than the metrics (``design_figures``)."""
+    return _drive(spec, road, design, fmu_paths, duration, notes)
+
+
 def _drive(spec, road, design, fmu_paths, duration=None, notes=None) -> _Drive:
     sc = spec.scenario(road, design, duration)
     if spec.backend == "fmu":
