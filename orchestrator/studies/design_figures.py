@@ -16,10 +16,10 @@ where every evaluated design lies against the targets.
 
 A drive that fails gives {"error": "one line"} in place of that road's (or the bump's) data.
 
-Figures (``orchestrator.files.write_figure``, one PNG each): ``front_figure`` (worst-case η
-against static deflection and against actuator power, every evaluated design, upper
-envelope per class), ``transmissibility_figure``, ``psd_figure`` and ``bump_figure`` (one
-curve per recommended design).
+Figures, one PNG each (``*_figure`` writes it, ``*_fig`` returns the Figure, which tests read):
+``front_figure`` (worst-case η against static deflection and against actuator power, every
+evaluated design, upper envelope per class), ``transmissibility_figure``, ``psd_figure`` and
+``bump_figure`` (one curve per recommended design).
 """
 from __future__ import annotations
 
@@ -212,6 +212,10 @@ def _save(fig, path) -> Path:
 
 
 def transmissibility_figure(details: list[dict], labels: list[str], path, road="gravel") -> Path:
+    return _save(transmissibility_fig(details, labels, road), path)
+
+
+def transmissibility_fig(details, labels, road="gravel"):
     """Deck/floor and pelvis/floor |H1| against frequency, log-log over the Wk band."""
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.6), sharey=True)
@@ -256,10 +260,14 @@ def transmissibility_figure(details: list[dict], labels: list[str], path, road="
                  fontsize=10)
     n = _fig_legend(fig, axes, ncol=3)
     fig.tight_layout(rect=(0, 0.04 + 0.035 * math.ceil(n / 3), 1, 1))
-    return _save(fig, path)
+    return fig
 
 
 def psd_figure(details, labels, path, road="gravel") -> Path:
+    return _save(psd_fig(details, labels, road), path)
+
+
+def psd_fig(details, labels, road="gravel"):
     """Deck and pelvis vertical-acceleration PSD per design, the floor as reference."""
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.6), sharey=True)
@@ -289,7 +297,7 @@ def psd_figure(details, labels, path, road="gravel") -> Path:
                  f"{_mass_text(details)} (Welch, {1 / SEGMENT_S:g} Hz resolution)", fontsize=10)
     n = _fig_legend(fig, axes, ncol=3)
     fig.tight_layout(rect=(0, 0.04 + 0.035 * math.ceil(n / 3), 1, 1))
-    return _save(fig, path)
+    return fig
 
 
 def event_window(b: dict, level: float = 0.03, before: float = 0.2, after: float = 0.4):
@@ -310,6 +318,10 @@ def event_window(b: dict, level: float = 0.03, before: float = 0.2, after: float
 
 
 def bump_figure(details, labels, path) -> Path:
+    return _save(bump_fig(details, labels), path)
+
+
+def bump_fig(details, labels):
     """Deck and pelvis acceleration (floor as thin reference) and stroke over the bump."""
     plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(10, 9.5), sharex=True)
@@ -357,7 +369,7 @@ def bump_figure(details, labels, path) -> Path:
                  f"isolator stroke", fontsize=11)
     n = _fig_legend(fig, axes, ncol=1)
     fig.tight_layout(rect=(0, 0.01 + 0.021 * n, 1, 1))
-    return _save(fig, path)
+    return fig
 
 
 # ---- the front ----------------------------------------------------------------------------
@@ -387,6 +399,12 @@ def upper_envelope(x, y):
 
 def front_figure(points: list[dict], path, *, target_pct=30.0, semi_target_pct=45.0,
                  limit_mm=30.0, scope: str = "worst case over patient masses and roads") -> Path:
+    return _save(front_fig(points, target_pct=target_pct, semi_target_pct=semi_target_pct,
+                           limit_mm=limit_mm, scope=scope), path)
+
+
+def front_fig(points, *, target_pct=30.0, semi_target_pct=45.0, limit_mm=30.0,
+              scope="worst case over patient masses and roads"):
     """Worst-case η against static deflection (every design, upper envelope per class) and
     against mean actuator power (designs within the static limit; 0 W designs in a strip of
     their own at the left of the log axis)."""
@@ -500,4 +518,4 @@ def front_figure(points: list[dict], path, *, target_pct=30.0, semi_target_pct=4
                  + (f"\n({hidden} designs outside the axes not shown)" if hidden else ""),
                  fontsize=11)
     fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, framealpha=0.9)
-    return _save(fig, path)
+    return fig
