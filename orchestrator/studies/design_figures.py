@@ -193,6 +193,18 @@ def _failed(ax_or_fig, label, where, error, k):
                    label=f"{label}: {where} failed ({error[:70]})")
 
 
+def _drawable(details, labels, part, ax):
+    """(curve index, legend name, data) of each detail whose `part` (a road, or "bump") ran;
+    a failed one gets a legend entry on `ax` saying so."""
+    for k, (d, label) in enumerate(zip(details, labels)):
+        r = d.get("bump") if part == "bump" else (d.get("roads") or {}).get(part)
+        name = _curve_label(d, label, details)
+        if not r or "error" in r:
+            _failed(ax, name, part, (r or {}).get("error", "not driven"), k)
+            continue
+        yield k, name, r
+
+
 def _fig_legend(fig, axes, ncol=2):
     """One legend for the figure, below the panels (it covers no data)."""
     seen, handles, labels = set(), [], []
@@ -220,12 +232,7 @@ def transmissibility_fig(details, labels, road="gravel"):
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.6), sharey=True)
     lo, hi = math.inf, 0.0
-    for k, (d, label) in enumerate(zip(details, labels)):
-        r = (d.get("roads") or {}).get(road)
-        name = _curve_label(d, label, details)
-        if not r or "error" in r:
-            _failed(axes[0], name, road, (r or {}).get("error", "not driven"), k)
-            continue
+    for k, name, r in _drawable(details, labels, road, axes[0]):
         f = _arr(r["f"])
         gff = _arr(r["psd_floor"])
         # where the road puts nothing into the floor, H1 is a ratio of round-off
@@ -272,12 +279,7 @@ def psd_fig(details, labels, road="gravel"):
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.6), sharey=True)
     curves, reference, floor_of = [], None, None
-    for k, (d, label) in enumerate(zip(details, labels)):
-        r = (d.get("roads") or {}).get(road)
-        name = _curve_label(d, label, details)
-        if not r or "error" in r:
-            _failed(axes[0], name, road, (r or {}).get("error", "not driven"), k)
-            continue
+    for k, name, r in _drawable(details, labels, road, axes[0]):
         f = _arr(r["f"])
         if reference is None:
             reference, floor_of = (f, _arr(r["psd_floor"])), name
@@ -327,12 +329,7 @@ def bump_fig(details, labels):
     fig, axes = plt.subplots(3, 1, figsize=(10, 9.5), sharex=True)
     ax_d, ax_p, ax_s = axes
     floor_drawn, clearance, what = False, None, None
-    for k, (d, label) in enumerate(zip(details, labels)):
-        b = d.get("bump")
-        name = _curve_label(d, label, details)
-        if not b or "error" in b:
-            _failed(ax_d, name, "bump", (b or {}).get("error", "not driven"), k)
-            continue
+    for k, name, b in _drawable(details, labels, "bump", ax_d):
         t = _arr(b["t"])
         if not floor_drawn:
             for ax in (ax_d, ax_p):

@@ -11,6 +11,7 @@ Not an FMU module: it may use numpy and scipy. Pieces:
   Annex C comfort reaction, level in dB;
 - `octave`: 1/3-octave band r.m.s. and the band method a_w = √Σ(W_i a_i)²;
 - `evaluate`: recumbent and seated postures, isolation efficiency, shock figures;
+- `spectra`: auto- and cross-spectral densities of a drive record (Parseval exact);
 - `csvio`: validated CSV loading of measured signals.
 
 For run summaries: ``weighted_rms(signal, fs, weighting)`` and
