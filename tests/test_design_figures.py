@@ -4,6 +4,7 @@ each figure is drawn and labelled from synthetic input (nan points, a failed roa
 with no feasible design). Drives are on the linear screen (exact for Damped, ~1 s each)."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -74,6 +75,22 @@ def test_floor_psd_integrates_to_the_floor_rms():
     assert math.sqrt(np.sum(r["psd_floor"]) * 0.25) == pytest.approx(rms, rel=0.02)
     assert d["backend"] == "linear" and d["bump"] is None
     assert d["patient_mass_kg"] == 75.0 and r["speed_kmh"] == 40.0
+    json.dumps(d, allow_nan=True)  # plain data: the lead stores it in study.json
+
+
+@pytest.mark.slow
+def test_fmu_backend_detail_agrees_with_the_monolithic_reference(fmu_paths):
+    """The FMU chain and the monolithic ODE of the same design give the same spectra and
+    bump stroke (the co-simulation's coupling error is well under 1 % at the 1 ms step)."""
+    kw = dict(roads=("gravel",), duration=10.0, bump=True, bump_duration=3.0)
+    fmu = design_figures.design_detail("Damped", {}, {}, backend="fmu", **kw)
+    mono = design_figures.design_detail("Damped", {}, {}, backend="monolithic", **kw)
+    assert fmu["backend"] == "fmu"
+    for key in ("psd_floor", "psd_deck", "psd_pelvis"):
+        assert np.sum(fmu["roads"]["gravel"][key]) == pytest.approx(
+            np.sum(mono["roads"]["gravel"][key]), rel=0.01), key
+    peak = [np.max(np.abs(d["bump"]["stroke_mm"])) for d in (fmu, mono)]
+    assert peak[0] == pytest.approx(peak[1], rel=0.02)
 
 
 def _peak(r, lo=0.4, hi=4.0):
