@@ -269,7 +269,7 @@ def test_front_figure_from_synthetic_points(tmp_path):
     top = best["passive"]["worst_eta"]
     assert any(t.startswith("passive: 30 designs") and f"{top:.1f} %" in t
                and f"{30 - top:.1f} points short of 30 %" in t for t in texts)
-    assert any(t.startswith("active: 1 designs, no design within 30 mm") for t in texts)
+    assert any(t.startswith("active: 1 design, no design within 30 mm") for t in texts)
     assert any("45 % semi-active target" in t for t in texts)
     # the upper envelope of the passive class never decreases and ends at its best η
     env = ax_s.lines[0].get_ydata()

@@ -438,7 +438,7 @@ def front_fig(points, *, target_pct=30.0, semi_target_pct=45.0, limit_mm=30.0,
         best = (f"best within {limit_mm:g} mm {top:.1f} % ({gap})" if feas.any()
                 else f"no design within {limit_mm:g} mm")
         handles.append(Line2D([], [], color=colour, marker=marker, ls="-", label=(
-            f"{c}: {v['eta'].size} designs, {best}")))
+            f"{c}: {v['eta'].size} design{'s' if v['eta'].size > 1 else ''}, {best}")))
         ax_s.scatter(v["static"], v["eta"], s=14, marker=marker, color=colour, alpha=0.35,
                      lw=0, zorder=2)
         xs, env = upper_envelope(v["static"], v["eta"])
