@@ -306,7 +306,8 @@ def test_optimize_cli_nsga2_pareto_rerun_and_resume(tmp_path, fmu_paths, monkeyp
 def test_optimize_cli_ga_through_fmus_with_pool(tmp_path, fmu_paths, monkeypatch):
     p = run_cli("optimize", "--isolator", "Damped", "--var", "cz=200:2500", "--set",
                 "Isolator.kz=12000", "--objective", "efficiency-gravel", "--pop", "3",
-                "--gens", "1", "--duration", "2", "--jobs", "2", "--out", str(tmp_path))
+                "--gens", "1", "--duration", "2", "--jobs", "2", "--masses", "75",
+                "--out", str(tmp_path))
     assert p.returncode == 0, p.stderr
     rep = json.loads((tmp_path / "optimize.json").read_text())
     assert rep["config"]["algorithm"] == "GA" and rep["n_evaluations"] == 3

@@ -128,8 +128,8 @@ def test_optimize_cli_over_masses(tmp_path):
 @pytest.mark.parametrize("extra, needle", [
     (["--masses", "50,abc"], "--masses"), (["--masses", "50,400"], "400 kg"),
     (["--masses", "50,75", "--quantile", "0.7"], "--quantile must lie in (0, 0.5]"),
-    (["--quantile", "0.2"], "--quantile: needs two or more"),
-    (["--masses", "50,75", "--set", "Occupant.patient_mass=60"], "also fixed by --set"),
+    (["--masses", "75", "--quantile", "0.2"], "--quantile: needs two or more"),
+    (["--masses", "50,75", "--set", "Occupant.patient_mass=60"], "also fixed in --set"),
 ])
 def test_optimize_mass_input_errors(tmp_path, extra, needle):
     p = run_cli("optimize", "--var", "kz=1000:5000", "--out", str(tmp_path / "x"), *extra)

@@ -48,8 +48,9 @@ def register(sub) -> None:
                    help="also require no limiter contact on the default bump")
     p.add_argument("--masses", type=_masses, default=None, metavar="KG,KG,...",
                    help="judge every design over these patient masses: each metric is its "
-                        "worst case over them (static deflection at the heaviest), e.g. "
-                        "--masses 50,75,110 (default: the one patient of the scenario, 75 kg)")
+                        "worst case over them (static deflection at the heaviest); default "
+                        "50,75,110 (the patients an ambulance stretcher carries), or the one "
+                        "patient --set Occupant.patient_mass=KG names; --masses 75 for one")
     p.add_argument("--quantile", type=float, default=None, metavar="Q",
                    help="with --masses: optimise the Q-quantile of the unfavourable tail "
                         "instead of the worst case (0 < Q <= 0.5; 0.5 = the median patient)")
@@ -111,6 +112,9 @@ def config_from_args(args):
     objectives = parse_objectives(args.objective)
     roads = tuple(r.strip().lower() for r in args.roads.split(",") if r.strip()) if args.roads else ()
     overrides = parse_overrides(args.set)
+    if args.masses is None:  # robust by default, unless the user fixed the patient
+        from ..studies.robust import DEFAULT_MASSES
+        args.masses = () if "Occupant.patient_mass" in overrides else DEFAULT_MASSES
     config = OptimizeConfig(
         isolator=args.isolator, variables=variables, objectives=objectives, roads=roads,
         duration=args.duration, step=args.step, overrides=tuple(sorted(overrides.items())),

@@ -73,8 +73,8 @@ class OptimizeConfig:
         if self.masses:
             self.masses = check_masses(self.masses)
             if any(k == "Occupant.patient_mass" for k, _ in self.overrides):
-                raise InputError("masses: Occupant.patient_mass is also fixed by --set; name "
-                                 "the patients once", names=("masses",))
+                raise InputError("masses: Occupant.patient_mass is also fixed in overrides; "
+                                 "name the patients once", names=("masses", "overrides"))
         self.quantile = check_quantile(self.quantile)
         if self.quantile is not None and len(self.masses) < 2:
             raise InputError("quantile: needs two or more patient masses to take a quantile of",
