@@ -179,8 +179,13 @@ def markdown(study: dict, ver: dict, figs: dict) -> str:
               f"screen)", "", "| parameter | −20 % | +20 % |", "|---|---|---|"]
         by = {}
         for r in s["rows"]:
-            cell = (f"{_f(r['delta_eta'], '{:+.1f}')} points"
-                    + ("" if r["feasible"] else " (infeasible)"))
+            why = "; ".join(r.get("violations") or [])
+            if r.get("error"):
+                err = " ".join(str(r["error"]).split()).split("Error: ", 1)[-1]
+                cell = "the design fails: " + (err if len(err) <= 160 else err[:157] + "...")
+            else:
+                cell = (f"{_f(r['delta_eta'], '{:+.1f}')} points"
+                        + ("" if r["feasible"] else f" (infeasible: {why})"))
             by.setdefault(r["parameter"], {})[r["factor"]] = cell
         for name, cells in by.items():
             L.append(f"| {name} | {cells.get(0.8, 'n/a')} | {cells.get(1.2, 'n/a')} |")

@@ -174,9 +174,8 @@ class DesignStudy:
         for (name, f), res in zip(keys, results[1:]):
             rows.append({"parameter": name, "factor": f, "value": rec["design"][name] * f,
                          "worst_eta": _eta(res), "delta_eta": _eta(res) - ref,
-                         "static_mm": res.get("static_mm"), "feasible": bool(res.get("ok") and
-                                                                             _feasible(res)),
-                         "error": res.get("error")})
+                         "static_mm": res.get("static_mm"), "feasible": _feasible(res),
+                         "violations": violations(res), "error": res.get("error")})
         return {"screen": screen, "worst_eta": ref, "rows": rows}
 
 
@@ -199,15 +198,31 @@ def _eta(res) -> float:
     return res.get("efficiency", -math.inf) if isinstance(res, dict) else -math.inf
 
 
+def violations(res: dict) -> list[str]:
+    """The study's constraints an evaluation breaks (optimize's: static deflection at the
+    heaviest patient, stroke and limiter contacts on the roads, stroke on the bump), each
+    as a short phrase; a failed design gives its error."""
+    if not res.get("ok"):
+        return [f"fails: {res.get('error')}"]
+    if res.get("skipped"):
+        return [f"static {res['static_mm']:.0f} mm > {LIMIT_MM:g} mm (not driven)"]
+    out, clr = [], res["clearance_mm"]
+    if res["static_mm"] > LIMIT_MM + 1e-9:
+        out.append(f"static {res['static_mm']:.1f} mm > {LIMIT_MM:g} mm")
+    stroke = max((r["stroke_mm"] for r in res["roads"].values()), default=0.0)
+    if stroke > clr:
+        out.append(f"road stroke {stroke:.1f} mm > {clr:g} mm")
+    contacts = sum(r.get("contacts") or 0 for r in res["roads"].values())
+    if contacts:
+        out.append(f"{contacts} limiter contacts on the roads")
+    bump = (res.get("bump") or {}).get("stroke_mm", 0.0)
+    if bump > clr:
+        out.append(f"bump stroke {bump:.1f} mm > {clr:g} mm")
+    return out
+
+
 def _feasible(res: dict) -> bool:
-    """The study's constraints on an evaluation (optimize's: static, stroke, contacts)."""
-    if not res.get("ok") or res.get("skipped"):
-        return False
-    clr = res["clearance_mm"]
-    roads_ok = all(r["stroke_mm"] <= clr and not r.get("contacts") for r in res["roads"].values())
-    bump = res.get("bump") or {}
-    return (res["static_mm"] <= LIMIT_MM + 1e-9 and roads_ok
-            and bump.get("stroke_mm", 0.0) <= clr)
+    return not violations(res)
 
 
 def _rank(c) -> tuple:
