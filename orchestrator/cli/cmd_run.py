@@ -62,6 +62,10 @@ def print_summary(s: dict, out: Path | None, stream=sys.stdout) -> None:
     print(f"isolation efficiency (deck vs floor, vertical): {efficiency_text(s)}", file=stream)
     print(f"static deflection {s['static_deflection_mm']:.1f} mm, max stroke {s['max_stroke_mm']:.1f} mm, "
           f"limiter contacts {s['limiter_contacts']}", file=stream)
+    if s.get("actuator_power_W"):
+        pw = s["actuator_power_W"]
+        print(f"actuator power supplied (sum over the mounts): mean {pw['mean']:.1f} W, "
+              f"peak {pw['peak']:.1f} W", file=stream)
     print(coupling_text(s), file=stream)
     print(f"wall time {s['wall_time_s']:.2f} s, real-time factor {s['realtime_factor']:.1f}", file=stream)
     if out is not None:

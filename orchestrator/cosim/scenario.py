@@ -515,6 +515,27 @@ RECORDED = (
 )
 
 
+def extra_isolator_outputs(fmu) -> list[str]:
+    """The Isolator's outputs beyond the contract (an active variant's actuator power and
+    force, or a user's FMU's own), as "Isolator.name" in model order; recorded by every run.
+
+    Parameters
+    ----------
+    fmu : master's FMU handle or None
+        The Isolator instance (None: no isolator in the system).
+
+    Returns
+    -------
+    list of str
+    """
+    if fmu is None:
+        return []
+    from .contract import contract_ports
+    shared = {name for name, *_ in contract_ports()}
+    return [f"Isolator.{v.name}" for v in fmu.md.modelVariables
+            if v.causality == "output" and v.name not in shared]
+
+
 @dataclass
 class RunResult:
     scenario: Scenario
@@ -619,6 +640,7 @@ def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResu
     try:
         signals = [s for s in RECORDED if s.split(".")[0] in system.elements
                    and s.split(".", 1)[1] in master.by_name[s.split(".")[0]].variables]
+        signals += extra_isolator_outputs(master.by_name.get("Isolator"))
         for s in signals:
             master.request(s)
         with warnings.catch_warnings():  # the same design warnings again from in-process FMUs
@@ -763,7 +785,8 @@ def summarize(result: RunResult) -> dict:
     a_w = sqrt(1/T ∫ a_w(t)² dt) (Wk vertical, Wd horizontal, Wj head) of the floor (mean of
     the mount points), deck, pelvis and head; isolation efficiency 100 (1 − a_w,deck /
     a_w,floor) % (target ≥ 30 %); static deflection and maximum stroke of the mounts;
-    limiter contacts (rising edges).
+    limiter contacts (rising edges); for a variant with actuators (``actuator{i}_power``) the
+    power they supply, Σ_i max(P_i, 0) summed over the mounts, its mean and peak (W).
 
     Parameters
     ----------
@@ -806,6 +829,12 @@ def summarize(result: RunResult) -> dict:
         if c is not None:
             contacts += int(np.sum((c[1:] > 0.5) & (c[:-1] <= 0.5)))
     eff = isolation_efficiency(deck["aw_z"], floor["aw_z"])  # None: no floor vibration
+    power = [col(f"Isolator.actuator{i}_power") for i in range(1, 5)]
+    if any(p is None for p in power):
+        supplied = None  # a variant without actuators
+    else:  # what the drives must supply: an absorbing actuator is assumed to return nothing
+        p = np.sum(np.maximum(power, 0.0), axis=0)
+        supplied = {"mean": float(np.mean(p)), "peak": float(np.max(p))}
     duration = float(t[-1] - t[0]) if len(t) else 0.0
     return {
         "isolator": variant_label(sc.isolator) if sc.isolator else sc.isolator,
@@ -818,6 +847,7 @@ def summarize(result: RunResult) -> dict:
         "static_deflection_mm": float(np.mean(static) * 1000.0) if static else float("nan"),
         "max_stroke_mm": float(max(stroke) * 1000.0) if stroke else float("nan"),
         "limiter_contacts": contacts,
+        "actuator_power_W": supplied,
         "wall_time_s": result.wall_time,
         "realtime_factor": duration / result.wall_time if result.wall_time > 0 else float("nan"),
         "partial": result.partial,

@@ -27,6 +27,7 @@ UNITS: dict[str, dict] = {
     "N": {"kg": 1, "m": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
+    "W": {"kg": 1, "m": 2, "s": -3},
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
     "deg": {"rad": 1, "factor": math.pi / 180.0},

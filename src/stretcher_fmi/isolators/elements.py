@@ -488,3 +488,69 @@ def levelling_rate(height_error: float, s: float, tau: float, rate_limit: float,
     if (r > 0.0 and s >= stroke) or (r < 0.0 and s <= 0.0):
         return 0.0
     return r
+
+
+# ---- active force actuator (skyhook) ---------------------------------------------------
+
+
+def active_force_command(v_abs: float, v_rel: float, c_sky: float, c_rel: float,
+                         f_max: float) -> float:
+    """The force an active skyhook asks of its actuator, f_cmd = −c_sky·v_abs − c_rel·v_rel,
+    clipped to ±f_max: unlike the semi-active damper it may push as well as resist, so it
+    needs no switching.
+
+    Parameters
+    ----------
+    v_abs : float
+        Absolute velocity of the deck end (m/s).
+    v_rel : float
+        Extension rate of the mount, deck end minus floor end (m/s).
+    c_sky, c_rel : float
+        Skyhook and relative-velocity gains (N s/m).
+    f_max : float
+        Force limit of the actuator (N), ≥ 0.
+
+    Returns
+    -------
+    float
+        Commanded force on the deck (N), in [−f_max, f_max].
+    """
+    f = -c_sky * v_abs - c_rel * v_rel
+    if f > f_max:
+        return f_max
+    if f < -f_max:
+        return -f_max
+    return f
+
+
+def actuator_delivered_force(f: float, v_rel: float, f_max: float, p_max: float) -> float:
+    """The force a force-limited, power-limited actuator delivers when its lagging force is f:
+    clipped to ±f_max, then to |f·v_rel| ≤ p_max (a drive's power rating bounds the mechanical
+    power it supplies or absorbs).
+
+    Parameters
+    ----------
+    f : float
+        The actuator's force state (N, on the deck).
+    v_rel : float
+        Extension rate of the actuator, deck end minus floor end (m/s).
+    f_max : float
+        Force limit (N), ≥ 0.
+    p_max : float
+        Power limit (W), ≥ 0.
+
+    Returns
+    -------
+    float
+        Force on the deck (N); its power f·v_rel (positive: the actuator supplies energy) is
+        within ±p_max.
+    """
+    if f > f_max:
+        f = f_max
+    elif f < -f_max:
+        f = -f_max
+    p = f * v_rel
+    if p > p_max or p < -p_max:
+        f = math.copysign(p_max / abs(v_rel), f)
+    return f
+
