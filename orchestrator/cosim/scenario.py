@@ -785,8 +785,8 @@ def summarize(result: RunResult) -> dict:
     a_w = sqrt(1/T ∫ a_w(t)² dt) (Wk vertical, Wd horizontal, Wj head) of the floor (mean of
     the mount points), deck, pelvis and head; isolation efficiency 100 (1 − a_w,deck /
     a_w,floor) % (target ≥ 30 %); static deflection and maximum stroke of the mounts;
-    limiter contacts (rising edges); for a variant with actuators (``actuator{i}_power``) the
-    power they supply, Σ_i max(P_i, 0) summed over the mounts, its mean and peak (W).
+    limiter contacts (rising edges); for a variant with actuators the power they draw
+    (``actuator_supply``).
 
     Parameters
     ----------
@@ -829,12 +829,7 @@ def summarize(result: RunResult) -> dict:
         if c is not None:
             contacts += int(np.sum((c[1:] > 0.5) & (c[:-1] <= 0.5)))
     eff = isolation_efficiency(deck["aw_z"], floor["aw_z"])  # None: no floor vibration
-    power = [col(f"Isolator.actuator{i}_power") for i in range(1, 5)]
-    if any(p is None for p in power):
-        supplied = None  # a variant without actuators
-    else:  # what the drives must supply: an absorbing actuator is assumed to return nothing
-        p = np.sum(np.maximum(power, 0.0), axis=0)
-        supplied = {"mean": float(np.mean(p)), "peak": float(np.max(p))}
+    supplied = actuator_supply(col)
     duration = float(t[-1] - t[0]) if len(t) else 0.0
     return {
         "isolator": variant_label(sc.isolator) if sc.isolator else sc.isolator,
@@ -852,6 +847,28 @@ def summarize(result: RunResult) -> dict:
         "realtime_factor": duration / result.wall_time if result.wall_time > 0 else float("nan"),
         "partial": result.partial,
     }
+
+
+def actuator_supply(get) -> dict | None:
+    """The power the isolator's actuators draw, p(t) = Σ_i max(P_i(t), 0) over the mounts'
+    ``actuator{i}_power`` (an actuator absorbing energy is assumed to return none to the
+    supply): its mean and peak (W).
+
+    Parameters
+    ----------
+    get : callable
+        "Isolator.actuator{i}_power" -> array over time, or None if not recorded.
+
+    Returns
+    -------
+    dict or None
+        ``mean`` and ``peak`` (W); None for a variant without actuators.
+    """
+    power = [get(f"Isolator.actuator{i}_power") for i in range(1, ports.N_MOUNTS + 1)]
+    if any(p is None for p in power):
+        return None
+    p = np.sum(np.maximum(power, 0.0), axis=0)
+    return {"mean": float(np.mean(p)), "peak": float(np.max(p))}
 
 
 def driven_speed(params: dict) -> float | None:

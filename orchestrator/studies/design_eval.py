@@ -14,8 +14,9 @@ A design is {"Instance.param": value} on top of the scenario's fixed overrides. 
    ``orchestrator.cosim.scenario.summarize``: η = (1 − a_w,z deck / a_w,z floor)·100 % (Wk, the
    floor under the stretcher centre), pelvis a_w (Wk) and VDV (Wk, ISO 2631-1 6.3.2), peak
    stroke = max |defl_z − defl_z(0)| over the mounts (the limiter acts on this travel),
-   limiter contacts; on the bump the shock metrics (peak deck / peak floor acceleration,
-   shock efficiency, peak relative displacement, settling time).
+   limiter contacts, the mean power the actuators draw (``power_W``, W; 0 for a passive
+   variant; scenario.actuator_supply); on the bump the shock metrics (peak deck / peak floor
+   acceleration, shock efficiency, peak relative displacement, settling time).
 
 Failures (a diverging run, a design the component refuses) never raise: the result has
 ok = False and the one-line error, and the optimiser penalises it.
@@ -117,10 +118,13 @@ def road_metrics(drive: _Drive, clearance_m: float) -> dict:
                            ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az"))
     aw_f, aw_d = weighted_rms(floor, fs, "Wk"), weighted_rms(deck, fs, "Wk")
     aw_p = weighted_rms(pelvis, fs, "Wk")
+    from ..cosim.scenario import actuator_supply
     stroke, contacts = _travel(drive, clearance_m)
+    power = actuator_supply(drive.get)
     return {"efficiency_pct": isolation_efficiency(aw_d, aw_f), "aw_floor": aw_f, "aw_deck": aw_d,
             "aw_pelvis": aw_p, "vdv_pelvis": float(vdv(apply_weighting(pelvis, fs, "Wk"), fs)),
-            "stroke_mm": stroke * 1e3, "contacts": contacts}
+            "stroke_mm": stroke * 1e3, "contacts": contacts,
+            "power_W": 0.0 if power is None else power["mean"]}
 
 
 def _travel(drive: _Drive, clearance_m: float) -> tuple[float, int]:
