@@ -248,3 +248,15 @@ def test_run_reports_the_actuator_power(tmp_path):
                   "--out", str(tmp_path / "c"))
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
     assert "act_bandwidth" in bad.stderr and not (tmp_path / "c" / "results.csv").exists()
+
+
+def test_deck_heave_sees_the_settled_skyhook():
+    """The deck-heave tangent (compare's f_n and ζ) with the actuator settled: K = 4(kz +
+    cz/τ) as SelfLevelling, C = 4(cz + c_sky + c_rel) on a held floor, not the passive cz."""
+    from orchestrator.cosim.scenario import Scenario, prepare
+    from orchestrator.studies.screen import deck_heave
+    _, params = prepare(Scenario(isolator="ActiveSkyhook", duration=1.0,
+                                 overrides={"Isolator.c_rel": 120.0}))
+    h = deck_heave(params, "ActiveSkyhook")
+    assert h["stiffness_N_per_m"] == pytest.approx(4 * (4000.0 + 300.0 / 10.0), rel=1e-6)
+    assert h["damping_N_s_per_m"] == pytest.approx(4 * (300.0 + 500.0 + 120.0), rel=1e-6)

@@ -20,7 +20,7 @@ from stretcher_fmi.comfort.evaluate import weighted_rms
 
 pytestmark = pytest.mark.slow
 
-VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling")
+VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling", "ActiveSkyhook")
 ROADS = ("gravel", "asphalt")
 DURATION = 6.0
 REF_STEP = 1e-4

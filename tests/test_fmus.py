@@ -169,8 +169,12 @@ def test_isolator_variants_have_identical_port_sets(fmus):
 
     reference = ports_of(ISOLATORS[0])
     assert [p[0] for p in reference] == ports.isolator_inputs() + ports.isolator_outputs()
-    for name in ISOLATORS[1:]:
-        assert ports_of(name) == reference, name
+    for name in ISOLATORS[1:]:  # the shared ports, then only outputs of the variant's own
+        own = ports_of(name)
+        assert own[:len(reference)] == reference, name
+        assert all(p[1] == "output" for p in own[len(reference):]), name
+    assert [p[0] for p in ports_of("ActiveSkyhook")[len(reference):]] == (
+        [f"actuator{i}_power" for i in range(1, 5)] + [f"actuator{i}_force" for i in range(1, 5)])
 
 
 # ---- stepping through FMI = the physics class --------------------------------------------------
@@ -195,6 +199,7 @@ CASES = [  # (FMU, parameters, step, steps)
     ("SemiActive", {}, 0.002, 300),
     ("QuasiZeroStiffness", {}, 0.002, 300),
     ("SelfLevelling", {"level_tau": 0.5, "level_rate": 0.02}, 0.002, 300),
+    ("ActiveSkyhook", {"act_power_max": 5.0, "level_tau": 0.5, "substeps": 2}, 0.002, 300),
 ]
 
 
@@ -275,6 +280,7 @@ def test_instances_in_one_process_are_independent(fmus):
 STATEFUL = [
     ("WireRope", {"bw_enabled": 1, "bw_n": 1.5}),
     ("SelfLevelling", {"level_tau": 0.2, "level_rate": 0.05}),
+    ("ActiveSkyhook", {"level_tau": 0.2}),
     ("Vehicle", {"damper_rebound_ratio": 1.5}),
     ("Vehicle", {}),
     ("Occupant", {"patient_model": 1}),

@@ -27,15 +27,18 @@ def fz(out, mount=1):
 # ---- contract -----------------------------------------------------------------------------
 
 def test_all_variants_have_the_port_lists_of_ports():
-    assert len(VARIANTS) == 6
+    assert len(VARIANTS) == 7
+    shared = ports.isolator_outputs()  # then a variant's own outputs (ActiveSkyhook's actuators)
     for cls in VARIANTS.values():
         assert cls.input_names() == ports.isolator_inputs()
-        assert cls.output_names() == ports.isolator_outputs()
+        assert cls.output_names()[:len(shared)] == shared
     ref = next(iter(VARIANTS.values()))
     for cls in VARIANTS.values():
         assert [(p.name, p.unit) for p in cls.INPUTS] == [(p.name, p.unit) for p in ref.INPUTS]
-        assert [(p.name, p.unit) for p in cls.OUTPUTS] == [(p.name, p.unit) for p in ref.OUTPUTS]
-        assert cls.FEEDTHROUGH == ref.FEEDTHROUGH
+        assert [(p.name, p.unit) for p in cls.OUTPUTS[:len(shared)]] == [
+            (p.name, p.unit) for p in ref.OUTPUTS]
+        assert {k: v for k, v in cls.FEEDTHROUGH.items() if k in shared} == ref.FEEDTHROUGH
+        assert set(cls.FEEDTHROUGH) == set(cls.output_names())
     assert set(ref.FEEDTHROUGH) == set(ports.isolator_outputs())
     assert ref.FEEDTHROUGH["force3_x"] == tuple(
         n for n in ports.isolator_inputs() if n.startswith(("base3_", "top3_")))
