@@ -17,6 +17,7 @@ import pytest
 from conftest import run_cli
 from orchestrator.cosim.scenario import DEFAULT_STEP, Scenario, run
 from stretcher_fmi.comfort.evaluate import weighted_rms
+from stretcher_fmi.errors import InputError
 
 pytestmark = pytest.mark.slow
 
@@ -66,6 +67,10 @@ def test_estimate_is_calibrated_and_the_default_step_within_one_percent(variant,
     ref = references(variant, road)
     rows = []
     for step in (DEFAULT_STEP, 2 * DEFAULT_STEP, 0.01):
+        if variant == "ActiveSkyhook" and step == 0.01:  # its 20 Hz lag: 6.8 ms at most
+            with pytest.raises(InputError, match="cannot be stable"):
+                run(Scenario(isolator=variant, road=road, duration=DURATION, step=step))
+            continue
         res = run(Scenario(isolator=variant, road=road, duration=DURATION, step=step),
                   fmu_paths=fmu_paths)
         true, est = _true_errors(res, ref), res.summary["coupling_error_pct"]

@@ -91,11 +91,16 @@ def deck_heave(params: dict, isolator: str) -> dict:
     gives with the valve settled (its lag τ delays the coefficient, it does not change its
     steady value, so the tangent is taken with τ = 0); for SelfLevelling the actuator
     extension is held, its rate law ṡ = −l/τ acting through the damper adds cz/τ to the
-    stiffness."""
+    stiffness; for ActiveSkyhook the actuator settled adds c_sky + c_rel to cz (the
+    co-simulation's implicit coupling keeps cz alone: the lagging force is a state)."""
     from stretcher_fmi.isolators.base import mass_spring_mode
     from stretcher_fmi.linear_chain import vertical_tangents
     from stretcher_fmi.occupant import Occupant
-    ks, cs = vertical_tangents(isolator, params["Isolator"], moving=True)
+    from stretcher_fmi.isolators import VARIANTS
+    values = dict(params["Isolator"])
+    if "act_bandwidth" in {s.name for s in VARIANTS[isolator].parameter_specs()}:
+        values["act_bandwidth"] = 0.0  # the active force settled as SemiActive's valve
+    ks, cs = vertical_tangents(isolator, values, moving=True)
     k, c = sum(ks), sum(cs)
     m = Occupant(**params.get("Occupant", {})).total_mass()
     fn, zeta = mass_spring_mode(k, c, m)

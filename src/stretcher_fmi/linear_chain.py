@@ -194,8 +194,7 @@ def vertical_tangents(isolator: str, values: dict, moving: bool = False):
     moving : bool
         For a law with no tangent at rest (the skyhook): the deck moving, the floor held and
         the valve settled (its lag delays the coefficient, it does not change its steady
-        value), where the command is clip(c_sky, c_min, c_max); an active actuator's lag
-        likewise (ActiveSkyhook: c_sky + c_rel in parallel with cz).
+        value), where the command is clip(c_sky, c_min, c_max).
 
     Returns
     -------
@@ -212,8 +211,6 @@ def vertical_tangents(isolator: str, values: dict, moving: bool = False):
         values["valve_tau"] = 0.0
         for i in range(1, ports.N_MOUNTS + 1):
             u0[names.index(f"top{i}_vz")] = 100.0 * SKYHOOK_V_RESOLUTION
-    if moving and "act_bandwidth" in {s.name for s in VARIANTS[isolator].parameter_specs()}:
-        values["act_bandwidth"] = 0.0  # an active force settled likewise (ActiveSkyhook)
     iso = VARIANTS[isolator](**values)
     outs = iso.output_names()
     Yu, _ = isolator_tangent(iso, u0)
