@@ -101,8 +101,10 @@ def print_contract() -> None:
     print("\nAt rest (zero deflections and rates) force{i}_z must equal static_load{i}: the forces "
           "include the weight, and a chain that is not at rest after initialisation is refused. "
           "Outputs depend directly on their mount's inputs; an output without a 'dependencies' "
-          "attribute is taken to depend on every input (FMI 2.0). Any other parameter of the FMU "
-          "is reached with --set Isolator.NAME=VALUE.")
+          "attribute is taken to depend on every input (FMI 2.0). Outputs beyond these are allowed "
+          "and recorded by `run` in results.csv (as ActiveSkyhook's actuator{i}_power); inputs "
+          "beyond them are refused. Any other parameter of the FMU is reached with "
+          "--set Isolator.NAME=VALUE.")
 
 
 # ---- isolator curves ---------------------------------------------------------------------
@@ -225,7 +227,7 @@ def isolator_curves_figure(curves: dict):
     axf.legend(fontsize=8, loc="upper right")
     axk.legend(fontsize=8, loc="upper right")
     title = f"{curves['variant']}: quasi-static force-deflection (zero velocity and states)"
-    if curves["variant"] == "SelfLevelling":
+    if curves["variant"] in ("SelfLevelling", "ActiveSkyhook"):
         title += "\nactuator held; levelling restores the static height (static deflection 0)"
     axf.set_title(title, fontsize=10)
     fig.tight_layout()

@@ -7,7 +7,8 @@ which all share one port set (a test holds them to it), so it is written once:
 - ports: `base{i}_x/y/z`, `base{i}_vx/vy/vz` (floor end) and `top{i}_…` (deck end) in, SI
   units, displacements from static equilibrium; `force{i}_x/y/z` (total force on the deck,
   the static preload included: at rest `force{i}_z` = `static_load{i}`), `defl{i}_x/y/z`,
-  `limiter{i}_contact` out;
+  `limiter{i}_contact` out; further outputs are allowed (recorded by `run`: ActiveSkyhook's
+  `actuator{i}_power/force`, a user's own), further inputs are not (nothing drives them);
 - required parameters `static_load{i}` (N): the master derives them from the Occupant's
   masses and centre of gravity over the mount layout and sets them, so the chain starts at
   rest whatever the patient;
