@@ -350,7 +350,7 @@ def main(argv=None) -> int:
     ap.add_argument("--calibration-steps", default="0.0005,0.001,0.002,0.0025,0.004,0.005,0.01",
                     help="communication steps of the coupling-error table, s")
     ap.add_argument("--calibration-variants", default="WireRope,Damped,TwoStage,SemiActive,"
-                    "QuasiZeroStiffness,SelfLevelling", help="isolator variants of the table")
+                    "QuasiZeroStiffness,SelfLevelling,ActiveSkyhook", help="isolator variants of the table")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     ap.add_argument("--_child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
