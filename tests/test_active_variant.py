@@ -184,8 +184,8 @@ def test_linear_screen_matches_the_monolithic_drive():
     mono = evaluate({}, EvalSpec(backend="monolithic", **spec))
     assert lin["ok"] and mono["ok"] and not lin["notes"]
     a, b = lin["roads"]["gravel"], mono["roads"]["gravel"]
-    assert a["efficiency_pct"] == pytest.approx(b["efficiency_pct"], abs=0.5)
-    assert a["aw_deck"] == pytest.approx(b["aw_deck"], rel=0.02)
+    assert a["efficiency_pct"] == pytest.approx(b["efficiency_pct"], abs=0.05)
+    assert a["aw_deck"] == pytest.approx(b["aw_deck"], rel=1e-3)
     assert b["power_W"] > 0.1 and a["power_W"] == 0.0  # the linear screen has no power signal
     _, params = prepare(Scenario(isolator="ActiveSkyhook", road="gravel", duration=2.0),
                         check_step=False)
