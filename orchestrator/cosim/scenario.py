@@ -515,6 +515,27 @@ RECORDED = (
 )
 
 
+def extra_isolator_outputs(fmu) -> list[str]:
+    """The Isolator's outputs beyond the contract (an active variant's actuator power and
+    force, or a user's FMU's own), as "Isolator.name" in model order; recorded by every run.
+
+    Parameters
+    ----------
+    fmu : master's FMU handle or None
+        The Isolator instance (None: no isolator in the system).
+
+    Returns
+    -------
+    list of str
+    """
+    if fmu is None:
+        return []
+    from .contract import contract_ports
+    shared = {name for name, *_ in contract_ports()}
+    return [f"Isolator.{v.name}" for v in fmu.md.modelVariables
+            if v.causality == "output" and v.name not in shared]
+
+
 @dataclass
 class RunResult:
     scenario: Scenario
@@ -619,6 +640,7 @@ def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResu
     try:
         signals = [s for s in RECORDED if s.split(".")[0] in system.elements
                    and s.split(".", 1)[1] in master.by_name[s.split(".")[0]].variables]
+        signals += extra_isolator_outputs(master.by_name.get("Isolator"))
         for s in signals:
             master.request(s)
         with warnings.catch_warnings():  # the same design warnings again from in-process FMUs
@@ -763,7 +785,8 @@ def summarize(result: RunResult) -> dict:
     a_w = sqrt(1/T ∫ a_w(t)² dt) (Wk vertical, Wd horizontal, Wj head) of the floor (mean of
     the mount points), deck, pelvis and head; isolation efficiency 100 (1 − a_w,deck /
     a_w,floor) % (target ≥ 30 %); static deflection and maximum stroke of the mounts;
-    limiter contacts (rising edges).
+    limiter contacts (rising edges); for a variant with actuators the power they draw
+    (``actuator_supply``).
 
     Parameters
     ----------
@@ -806,6 +829,7 @@ def summarize(result: RunResult) -> dict:
         if c is not None:
             contacts += int(np.sum((c[1:] > 0.5) & (c[:-1] <= 0.5)))
     eff = isolation_efficiency(deck["aw_z"], floor["aw_z"])  # None: no floor vibration
+    supplied = actuator_supply(col)
     duration = float(t[-1] - t[0]) if len(t) else 0.0
     return {
         "isolator": variant_label(sc.isolator) if sc.isolator else sc.isolator,
@@ -818,10 +842,33 @@ def summarize(result: RunResult) -> dict:
         "static_deflection_mm": float(np.mean(static) * 1000.0) if static else float("nan"),
         "max_stroke_mm": float(max(stroke) * 1000.0) if stroke else float("nan"),
         "limiter_contacts": contacts,
+        "actuator_power_W": supplied,
         "wall_time_s": result.wall_time,
         "realtime_factor": duration / result.wall_time if result.wall_time > 0 else float("nan"),
         "partial": result.partial,
     }
+
+
+def actuator_supply(get) -> dict | None:
+    """The power the isolator's actuators draw, p(t) = Σ_i max(P_i(t), 0) over the mounts'
+    ``actuator{i}_power`` (an actuator absorbing energy is assumed to return none to the
+    supply): its mean and peak (W).
+
+    Parameters
+    ----------
+    get : callable
+        "Isolator.actuator{i}_power" -> array over time, or None if not recorded.
+
+    Returns
+    -------
+    dict or None
+        ``mean`` and ``peak`` (W); None for a variant without actuators.
+    """
+    power = [get(f"Isolator.actuator{i}_power") for i in range(1, ports.N_MOUNTS + 1)]
+    if any(p is None for p in power):
+        return None
+    p = np.sum(np.maximum(power, 0.0), axis=0)
+    return {"mean": float(np.mean(p)), "peak": float(np.max(p))}
 
 
 def driven_speed(params: dict) -> float | None:

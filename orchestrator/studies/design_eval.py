@@ -14,8 +14,9 @@ A design is {"Instance.param": value} on top of the scenario's fixed overrides. 
    ``orchestrator.cosim.scenario.summarize``: η = (1 − a_w,z deck / a_w,z floor)·100 % (Wk, the
    floor under the stretcher centre), pelvis a_w (Wk) and VDV (Wk, ISO 2631-1 6.3.2), peak
    stroke = max |defl_z − defl_z(0)| over the mounts (the limiter acts on this travel),
-   limiter contacts; on the bump the shock metrics (peak deck / peak floor acceleration,
-   shock efficiency, peak relative displacement, settling time).
+   limiter contacts, the mean power the actuators draw (``power_w``, W; 0 for a passive
+   variant; scenario.actuator_supply); on the bump the shock metrics (peak deck / peak floor
+   acceleration, shock efficiency, peak relative displacement, settling time).
 
 Failures (a diverging run, a design the component refuses) never raise: the result has
 ok = False and the one-line error, and the optimiser penalises it.
@@ -131,28 +132,17 @@ def road_metrics(drive: _Drive, clearance_m: float) -> dict:
                            ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az"))
     aw_f, aw_d = weighted_rms(floor, fs, "Wk"), weighted_rms(deck, fs, "Wk")
     aw_p = weighted_rms(pelvis, fs, "Wk")
+    from ..cosim.scenario import actuator_supply
     head = drive.get("Occupant.head_az")
     stroke, contacts = _travel(drive, clearance_m)
-    power, peak = _actuator_power(drive)
+    power = actuator_supply(drive.get)  # None: no actuators, 0 W
     return {"efficiency_pct": isolation_efficiency(aw_d, aw_f), "aw_floor": aw_f, "aw_deck": aw_d,
             "aw_pelvis": aw_p, "pelvis_efficiency_pct": isolation_efficiency(aw_p, aw_f),
             "aw_head": None if head is None else weighted_rms(head, fs, "Wj"),
             "vdv_pelvis": float(vdv(apply_weighting(pelvis, fs, "Wk"), fs)),
-            "stroke_mm": stroke * 1e3, "contacts": contacts, "power_w": power,
-            "peak_power_w": peak}
-
-
-def _actuator_power(drive: _Drive) -> tuple[float, float]:
-    """(mean, peak) of the power the support's actuators deliver, summed over the mounts
-    (``Isolator.actuator{i}_power``, W, positive = supplied); an energy-absorbing actuator is
-    not credited (a damper or a regenerating drive does not pay for the others), so the mean
-    is of the positive part. 0 W for a support without actuators."""
-    parts = [drive.get(f"Isolator.actuator{i}_power") for i in range(1, 5)]
-    parts = [p for p in parts if p is not None]
-    if not parts:
-        return 0.0, 0.0
-    total = np.sum(parts, axis=0)
-    return float(np.mean(np.maximum(total, 0.0))), float(np.max(np.abs(total)))
+            "stroke_mm": stroke * 1e3, "contacts": contacts,
+            "power_w": 0.0 if power is None else power["mean"],
+            "peak_power_w": 0.0 if power is None else power["peak"]}
 
 
 def _travel(drive: _Drive, clearance_m: float) -> tuple[float, int]:
