@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from orchestrator.cosim.scenario import DEFAULT_STEP, Scenario, run
+from orchestrator.cosim.scenario import DEFAULT_STEP, SWITCHING, Scenario, run
 from stretcher_fmi.comfort.evaluate import weighted_rms
 
 pytestmark = pytest.mark.slow
 
-VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling")
+VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling",
+            "LevellingQZS", "LevelledSemiActive")
 ROADS = ("gravel", "asphalt")
 DURATION = 6.0
 REF_STEP = 1e-4
@@ -70,7 +71,7 @@ def test_estimate_is_calibrated_and_the_default_step_within_one_percent(variant,
                   fmu_paths=fmu_paths)
         true, est = _true_errors(res, ref), res.summary["coupling_error_pct"]
         rows.append((step, true["deck"], est))
-        if variant == "SemiActive" and step > DEFAULT_STEP:
+        if variant in SWITCHING and step > DEFAULT_STEP:
             # the switching skyhook: the linear model sees its tangent only, and says so
             assert res.summary["coupling_error_lower_bound"] and abs(est) < abs(true["deck"]), rows
             continue

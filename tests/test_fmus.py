@@ -195,6 +195,10 @@ CASES = [  # (FMU, parameters, step, steps)
     ("SemiActive", {}, 0.002, 300),
     ("QuasiZeroStiffness", {}, 0.002, 300),
     ("SelfLevelling", {"level_tau": 0.5, "level_rate": 0.02}, 0.002, 300),
+    ("LevellingQZS", {"knob_load": 250.0}, 0.002, 300),
+    ("LevellingQZS", {"level_frozen": 0, "level_tau": 0.5, "level_rate": 0.02}, 0.002, 300),
+    ("LevelledSemiActive", {"level_tau": 0.5, "level_rate": 0.02, "orient_roll": 10.0}, 0.002,
+     300),
 ]
 
 
@@ -275,6 +279,8 @@ def test_instances_in_one_process_are_independent(fmus):
 STATEFUL = [
     ("WireRope", {"bw_enabled": 1, "bw_n": 1.5}),
     ("SelfLevelling", {"level_tau": 0.2, "level_rate": 0.05}),
+    ("LevellingQZS", {"level_frozen": 0, "level_tau": 0.2, "level_rate": 0.05}),
+    ("LevelledSemiActive", {"level_tau": 0.2, "level_rate": 0.05}),
     ("Vehicle", {"damper_rebound_ratio": 1.5}),
     ("Vehicle", {}),
     ("Occupant", {"patient_model": 1}),

@@ -171,7 +171,8 @@ VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
 @FUZZ
 @given(overrides=st.dictionaries(KEYS, VALUES, max_size=6),
        isolator=st.sampled_from(["WireRope", "Damped", "TwoStage", "SemiActive",
-                                 "QuasiZeroStiffness", "SelfLevelling"]),
+                                 "QuasiZeroStiffness", "SelfLevelling", "LevellingQZS",
+                                 "LevelledSemiActive"]),
        road=st.sampled_from(["gravel", "flat", "bump", "B", "H"]))
 def test_random_overrides_give_parameters_or_a_clean_error(overrides, isolator, road):
     sc = Scenario(isolator=isolator, road=road, duration=2.0, overrides=overrides)

@@ -66,7 +66,8 @@ def test_every_fmu_runs_in_a_native_host_with_a_clean_environment(fmu_paths, hos
     # equilibrium, an isolator carries the default stretcher's weight share.
     expect = {"Occupant": ("deck_az", 0.0), "Vehicle": ("floor_az", 0.0),
               **{iso: ("force1_z", STATIC_LOAD) for iso in
-                 ("Damped", "WireRope", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling")}}
+                 ("Damped", "WireRope", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling",
+                  "LevellingQZS", "LevelledSemiActive")}}
     runs = 0
     for name, fmu in sorted(fmu_paths.items()):
         d = _unzip(fmu, tmp_path / name)

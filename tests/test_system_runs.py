@@ -81,7 +81,8 @@ def test_semiactive_deck_has_no_switching_noise_above_the_road_band(fmu_paths):
     assert real.summary["deck"]["aw_z"] == pytest.approx(ideal.summary["deck"]["aw_z"], rel=0.05)
 
 
-@pytest.mark.parametrize("variant", ["WireRope", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling"])
+@pytest.mark.parametrize("variant", ["WireRope", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling",
+                                     "LevellingQZS", "LevelledSemiActive"])
 def test_each_variant_runs_with_only_its_name_changed(variant, fmu_paths, damped_2s):
     r = run(Scenario(isolator=variant, duration=2.0), fmu_paths=fmu_paths)
     s = r.summary

@@ -655,11 +655,13 @@ def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResu
 
 
 # variants whose law switches, so that the linear model of the coupling sees only its tangent
-SWITCHING = {"SemiActive": "the skyhook switches its damper between c_min and c_max, which the "
-                           "linearised chain does not see: it under-estimates above 2 ms with "
-                           "Gauss–Seidel and at any step with Jacobi (measured on gravel: "
-                           "2.5 ms +0.37 % against −0.01 %, 4 ms +1.6 % against +0.07 %; "
-                           "Jacobi 0.75 ms −0.94 % against +0.04 %)"}
+_SKYHOOK = ("the skyhook switches its damper between c_min and c_max, which the "
+            "linearised chain does not see: it under-estimates above 2 ms with "
+            "Gauss–Seidel and at any step with Jacobi (measured on gravel{}: "
+            "2.5 ms +0.37 % against −0.01 %, 4 ms +1.6 % against +0.07 %; "
+            "Jacobi 0.75 ms −0.94 % against +0.04 %)")
+SWITCHING = {"SemiActive": _SKYHOOK.format(""),
+             "LevelledSemiActive": _SKYHOOK.format(" with SemiActive")}
 
 
 def coupling_summary(system, params: dict, scenario: Scenario, road, contacts: int = 0) -> dict:

@@ -27,7 +27,8 @@ for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 SYSTEM_DIR = Path(__file__).parent / "default_system"
-ISOLATOR_VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling")
+ISOLATOR_VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling",
+                     "LevellingQZS", "LevelledSemiActive")
 VEHICLE_VARIANTS = ("Vehicle", "Rig")
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import InputError
 
-NOT_LINEARISABLE = ("SemiActive",)
+NOT_LINEARISABLE = ("SemiActive", "LevelledSemiActive")  # the skyhook: no tangent at rest
 _H = 1e-7  # central-difference step of the isolator linearisation (m, m/s)
 LINEAR_OUTPUTS = ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az",
                   "Occupant.head_az") + tuple(f"Isolator.defl{i}_z" for i in range(1, 5))

@@ -566,14 +566,15 @@ class IsolatorBase(Component):
         return list(self._static)
 
     def static_sag(self) -> list[float]:
-        """Per mount, the static sag = −defl{i}_z at rest.
+        """Per mount, the static sag = −defl{i}_z at rest: the deck end's height change from
+        the variant's reference (unloaded, or the set height of a levelled variant).
 
         Returns
         -------
         list of float
-            Sag per mount (m, positive downwards).
+            Sag per mount (m, positive downwards; 0.0, not −0.0, when levelled).
         """
-        return [-s[2] for s in self._static]
+        return [0.0 - s[2] for s in self._static]
 
     def force_deflection(self, deflections, axis: str = "z", mount: int = 1) -> list[float]:
         """Quasi-static force on the deck for top displacements from the static position, at zero

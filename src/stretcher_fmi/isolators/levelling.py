@@ -21,49 +21,49 @@ by the actuator), cz = 300 N s/m (ζ ≈ 0.5 under 28.75 kg), τ = 10 s, 5 mm/s,
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 from ..component import Param, State
 from .base import N, IsolatorBase, common_params
 from .elements import levelling_rate
 
 
-class SelfLevelling(IsolatorBase):
-    """Soft spring + damper on a slow height-restoring actuator (module doc).
+def levelling_params(**defaults) -> tuple[Param, ...]:
+    """The levelling actuator's parameters (SelfLevelling and the variants built on it).
 
     Parameters
     ----------
-    **params
-        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
-    """
+    **defaults
+        New default values by parameter name (e.g. ``level_stroke=0.03``).
 
-    NAME = "SelfLevelling"
-    DESCRIPTION = "soft spring and damper on a slow levelling actuator (ride height control)"
-    PARAMETERS = common_params(kz=2737.0, cz=300.0) + (
+    Returns
+    -------
+    tuple of Param
+        ``level_tau``, ``level_rate``, ``level_stroke``, ``level_frozen``.
+    """
+    ps = (
         Param("level_tau", 10.0, "s", 0.1, 1e4, "levelling time constant τ"),
         Param("level_rate", 0.005, "m/s", 1e-6, 1.0, "actuator rate limit"),
         Param("level_stroke", 0.15, "m", 1e-3, 1.0, "actuator stroke, s in [0, stroke]"),
         Param("level_frozen", 0, "", 0, 1, "1: actuator held at its static position",
               "boolean"),
     )
-    STATES = tuple(State(f"level{i}_s", "m",
-                         f"levelling actuator extension of mount {i} minus its static value")
-                   for i in range(1, N + 1))
+    for name in defaults:
+        if name not in {p.name for p in ps}:
+            raise KeyError(name)
+    return tuple(replace(p, default=defaults[p.name]) if p.name in defaults else p for p in ps)
 
-    def _z_setup(self):
-        p = self.p
-        self._s0 = [0.0] * N
-        self._lv = (p["kz"], p["cz"], p["level_tau"], p["level_rate"],
-                    p["level_stroke"], bool(p["level_frozen"]))
-        if p["kz"] <= 0.0:
-            self._problem("kz", "must be > 0 for the self-levelling spring")
 
-    def _z_static(self, j, tz):
-        kz, stroke = self.p["kz"], self.p["level_stroke"]
-        s0 = tz / kz if kz > 0.0 else 0.0
-        if not 0.0 <= s0 <= stroke:
-            self._problem("level_stroke", f"= {stroke:g} m cannot hold mount {j + 1}: its load "
-                                          f"{tz:g} N needs an actuator extension {s0:g} m")
-        self._s0[j] = s0
-        return 0.0, 0.0, 0.0
+LEVEL_STATES = tuple(State(f"level{i}_s", "m",
+                           f"levelling actuator extension of mount {i} minus its static value")
+                     for i in range(1, N + 1))
+
+
+class LevellingActuator:
+    """The slow levelling actuator of each mount: its rate law, stepping with the stroke's end
+    stops and the usage report. A mixin before an ``IsolatorBase`` subclass whose
+    ``_z_setup`` sets ``self._lv = (k, c, τ, rate, stroke, frozen)`` and whose ``_z_static``
+    fills ``self._s0`` (static extension per mount); the actuator states are x[0:N]."""
 
     def _active_states(self):
         return not self.p["level_frozen"]
@@ -74,25 +74,24 @@ class SelfLevelling(IsolatorBase):
             return 0.0
         return levelling_rate(lz, self._s0[j] + xj, tau, rate, stroke)
 
-    def _fz(self, m, lz, wz, x, u):
-        kz, cz = self._lv[0], self._lv[1]
-        xj = x[m.j]
-        return -kz * (lz - xj) - cz * (wz - self._rate(m.j, lz, xj))
+    @staticmethod
+    def _local_z(m, u):
+        """Local z extension of mount ``m`` (a ``Mount``) for inputs u."""
+        bi, ti = m.bi, m.ti
+        dz = u[ti + 2] - u[bi + 2]
+        if m.ident:
+            return dz
+        return m.r02 * (u[ti] - u[bi]) + m.r12 * (u[ti + 1] - u[bi + 1]) + m.r22 * dz
 
     def derivatives(self, t, x, u):
         """ṡ per mount (``_rate``: levelling_rate of the local z height error; 0 when frozen).
 
-        Parameters and returns as ``Component.derivatives``.
+        Parameters and returns as ``Component.derivatives`` (the N actuator rates).
         """
         dxdt = [0.0] * N
         for m in self._mounts:
-            j, bi, ti = m.j, m.bi, m.ti
-            dz = u[ti + 2] - u[bi + 2]
-            if m.ident:
-                lz = dz
-            else:
-                lz = m.r02 * (u[ti] - u[bi]) + m.r12 * (u[ti + 1] - u[bi + 1]) + m.r22 * dz
-            dxdt[j] = self._rate(j, lz, x[j])
+            j = m.j
+            dxdt[j] = self._rate(j, self._local_z(m, u), x[j])
         return dxdt
 
     # ---- stepping with stroke bookkeeping ------------------------------------------
@@ -200,3 +199,40 @@ class SelfLevelling(IsolatorBase):
                         "stroke_used": hi / stroke,
                         "rate_limited": t_lim / self._time if self._time > 0 else 0.0})
         return rep
+
+
+class SelfLevelling(LevellingActuator, IsolatorBase):
+    """Soft spring + damper on a slow height-restoring actuator (module doc).
+
+    Parameters
+    ----------
+    **params
+        Parameter values by name (``parameter_specs()``); the rest keep their defaults.
+    """
+
+    NAME = "SelfLevelling"
+    DESCRIPTION = "soft spring and damper on a slow levelling actuator (ride height control)"
+    PARAMETERS = common_params(kz=2737.0, cz=300.0) + levelling_params()
+    STATES = LEVEL_STATES
+
+    def _z_setup(self):
+        p = self.p
+        self._s0 = [0.0] * N
+        self._lv = (p["kz"], p["cz"], p["level_tau"], p["level_rate"],
+                    p["level_stroke"], bool(p["level_frozen"]))
+        if p["kz"] <= 0.0:
+            self._problem("kz", "must be > 0 for the self-levelling spring")
+
+    def _z_static(self, j, tz):
+        kz, stroke = self.p["kz"], self.p["level_stroke"]
+        s0 = tz / kz if kz > 0.0 else 0.0
+        if not 0.0 <= s0 <= stroke:
+            self._problem("level_stroke", f"= {stroke:g} m cannot hold mount {j + 1}: its load "
+                                          f"{tz:g} N needs an actuator extension {s0:g} m")
+        self._s0[j] = s0
+        return 0.0, 0.0, 0.0
+
+    def _fz(self, m, lz, wz, x, u):
+        kz, cz = self._lv[0], self._lv[1]
+        xj = x[m.j]
+        return -kz * (lz - xj) - cz * (wz - self._rate(m.j, lz, xj))

@@ -59,6 +59,11 @@ class QuasiZeroStiffness(IsolatorBase):
     )
 
     def _z_setup(self):
+        self._mechanism_setup()
+        self._P = self.p["qzs_design_load"]
+
+    def _mechanism_setup(self):
+        """The spring mechanism's constants (k_v, k_h, a, L0) and its parameter checks."""
         p = self.p
         a, L0, kv = p["qzs_a"], p["qzs_L0"], p["kz"]
         if L0 <= a:
@@ -70,7 +75,6 @@ class QuasiZeroStiffness(IsolatorBase):
         if kv <= 0.0:
             self._problem("kz", "must be > 0 for the QZS vertical spring")
         self._q = (kv, kh, a, L0)
-        self._P = p["qzs_design_load"]
         self._zD = [0.0] * N  # per mount incl. absent ones, for the design figures
 
     def _g(self, D):

@@ -318,6 +318,40 @@ class TwoStage(IsolatorBase):
         return k1 * k2 / (k1 + k2), k2, gap * (k1 + k2) / k2
 
 
+SKYHOOK_PARAMS = (  # SemiActive's, and LevelledSemiActive's
+    Param("c_sky", 2000.0, "N.s/m", 0.0, 1e6, "skyhook gain: target force -c_sky*v_deck"),
+    Param("c_min", 100.0, "N.s/m", 0.0, 1e6, "smallest damper coefficient"),
+    Param("c_max", 3000.0, "N.s/m", 0.0, 1e6, "largest damper coefficient"),
+    # 15 ms: measured time constants of an automotive MR damper, 15.4 ms switching on and
+    # 13.9 ms off (Koo, Goncalves, Ahmadian, ASME IDETC 2003, "Investigation of the
+    # response time of magnetorheological fluid dampers")
+    Param("valve_tau", 0.015, "s", 0.0, 1.0,
+          "time constant of the damper coefficient following its command (0: ideal valve)"),
+)
+VALVE_STATES = tuple(State(f"valve{i}_c", "N.s/m",
+                           f"damper coefficient of mount {i} above c_min (lags the command)")
+                     for i in range(1, N + 1))
+
+
+def valve_step(mounts, x, k0, u, r, h, n, tau, sky, velocities):
+    """The skyhook valves' exact exponential response over one step of n sub-steps, to the
+    command at each sub-step's middle (inputs u + r·t there): c ← c_cmd + (c − c_cmd)·e^(−dt/τ)
+    (``SemiActive.do_step``). x[k0 + j] is mount j's coefficient above c_min, updated in place;
+    velocities(m, u) gives the damper's extension rate and the deck's absolute velocity."""
+    dt = h / n
+    decay = math.exp(-dt / tau)
+    c_sky, c_min, c_max = sky
+    for k in range(n):
+        tm = (k + 0.5) * dt
+        um = [a + b * tm for a, b in zip(u, r)]
+        for m in mounts:
+            j = k0 + m.j
+            wz, va = velocities(m, um)
+            target = skyhook_coefficient(wz, va, c_sky, c_min, c_max) - c_min
+            x[j] = target + (x[j] - target) * decay
+    return x
+
+
 class SemiActive(_RopeZ):
     """Wire rope spring (kz, cz) with a skyhook semi-active damper along local z:
     f_z = S(D_s + l) − S(D_s) − (cz + c)·l̇. The valve's coefficient c follows the skyhook
@@ -339,19 +373,8 @@ class SemiActive(_RopeZ):
 
     NAME = "SemiActive"
     DESCRIPTION = "wire rope spring with a skyhook damper bounded in [c_min, c_max]"
-    PARAMETERS = common_params(kz=11545.6, cz=50.0) + (
-        Param("c_sky", 2000.0, "N.s/m", 0.0, 1e6, "skyhook gain: target force -c_sky*v_deck"),
-        Param("c_min", 100.0, "N.s/m", 0.0, 1e6, "smallest damper coefficient"),
-        Param("c_max", 3000.0, "N.s/m", 0.0, 1e6, "largest damper coefficient"),
-        # 15 ms: measured time constants of an automotive MR damper, 15.4 ms switching on and
-        # 13.9 ms off (Koo, Goncalves, Ahmadian, ASME IDETC 2003, "Investigation of the
-        # response time of magnetorheological fluid dampers")
-        Param("valve_tau", 0.015, "s", 0.0, 1.0,
-              "time constant of the damper coefficient following its command (0: ideal valve)"),
-    )
-    STATES = tuple(State(f"valve{i}_c", "N.s/m",
-                         f"damper coefficient of mount {i} above c_min (lags the command)")
-                   for i in range(1, N + 1))
+    PARAMETERS = common_params(kz=11545.6, cz=50.0) + SKYHOOK_PARAMS
+    STATES = VALVE_STATES
 
     def _z_setup(self):
         super()._z_setup()
@@ -416,19 +439,8 @@ class SemiActive(_RopeZ):
             super().do_step(t, h, u)
             return
         r = self.input_rates(h, u)
-        n = self.p["substeps"]
-        dt = h / n
-        decay = math.exp(-dt / self._tau)
-        c_sky, c_min, c_max = self._sky
-        x = list(self.x)
-        for k in range(n):
-            tm = (k + 0.5) * dt
-            um = [a + b * tm for a, b in zip(u, r)]
-            for m in self._mounts:
-                j = m.j
-                wz, va = self._velocities(m, um)
-                target = skyhook_coefficient(wz, va, c_sky, c_min, c_max) - c_min
-                x[j] = target + (x[j] - target) * decay
+        x = valve_step(self._mounts, list(self.x), 0, u, r, h, self.p["substeps"], self._tau,
+                       self._sky, self._velocities)
         self.x = x
         self._commit(u, r, h)
 
