@@ -235,3 +235,27 @@ def test_runs_end_to_end_levelled_for_every_patient(tmp_path, fmu_paths):
     p = run_cli("run", "--isolator", "QuasiZeroStiffness", "--duration", "1", "--no-plots",
                 "--json", "--set", "Occupant.patient_mass=110", "--out", str(tmp_path / "q"))
     assert json.loads(p.stdout)["static_deflection_mm"] > 30.0
+
+
+def test_params_curves_of_the_levelled_qzs(tmp_path):
+    """`params --plot`: levelled, the 110 kg patient's curve has k_dyn at l = 0 and the
+    figure names the screw's load range instead of a working-range band; with the knob set
+    for 75 kg the QZS point lies d_s above (l = −d_s) and the band is drawn."""
+    from orchestrator.cli.cmd_params import isolator_curves
+    from orchestrator.cosim.scenario import Scenario
+    cur = isolator_curves(Scenario(isolator="LevellingQZS",
+                                   overrides={"Occupant.patient_mass": 110.0}))
+    l = cur["deflection_m"]
+    k0 = cur["mounts"][0]["stiffness_N_per_m"][np.argmin(np.abs(l))]
+    assert k0 == pytest.approx(K_DYN, rel=1e-3)
+    assert cur["qzs"]["levelled"] and cur["qzs"]["load_range_N"] == (0.0, pytest.approx(900.0))
+    assert cur["mounts"][0]["static_sag_m"] == 0.0
+    knob = isolator_curves(Scenario(isolator="LevellingQZS", overrides={
+        "Occupant.patient_mass": 110.0, "Isolator.knob_load": load(75.0)}))
+    assert not knob["qzs"]["levelled"]
+    Ds = knob["qzs"]["equilibrium_offset_m"][0]
+    assert qzs_by_hand(Ds, load(75.0)) == pytest.approx(load(110.0), rel=1e-9)
+    png = tmp_path / "c.png"
+    p = run_cli("params", "--isolator", "LevellingQZS", "--plot", str(png))
+    assert p.returncode == 0, p.stderr
+    assert "Isolator.knob_load" in p.stdout and png.read_bytes()[:4] == b"\x89PNG"

@@ -147,7 +147,10 @@ def isolator_curves(scenario, n: int = 401) -> dict:
         mounts.append({"mount": i, "load_N": p[f"static_load{i}"], "static_sag_m": sag[i - 1],
                        "force_N": F, "stiffness_N_per_m": k})
     out = {"variant": source, "deflection_m": l, "limiter_clearance_m":
-           clr if p["limiter_enabled"] else None, "mounts": mounts, "qzs": None}
+           clr if p["limiter_enabled"] else None, "mounts": mounts, "qzs": None,
+           # a levelling variant's sag counts from its set height, not from unloaded: no
+           # linear spring "with the same sag" to compare with
+           "sag_from_unloaded": not hasattr(iso, "stroke_total")}
     if hasattr(iso, "load_range") and hasattr(iso, "equilibrium_offset"):
         occ = {**{s.name: s.default for s in physics_class("Occupant").parameter_specs()},
                **params.get("Occupant", {})}
@@ -156,7 +159,9 @@ def isolator_curves(scenario, n: int = 401) -> dict:
         out["qzs"] = {"load_range_N": (lo, hi), "patient_mass_range_kg": (mlo, mhi),
                       "offset_max_m": p["qzs_offset_max"],
                       "k_dyn_N_per_m": iso.dynamic_stiffness(),
-                      "equilibrium_offset_m": iso.equilibrium_offset()}
+                      "equilibrium_offset_m": iso.equilibrium_offset(),
+                      # LevellingQZS levelled: every load the screw holds sits at d = 0
+                      "levelled": bool(getattr(iso, "levelled", lambda: False)())}
     return out
 
 
@@ -187,7 +192,7 @@ def isolator_curves_figure(curves: dict):
         f_lim = [min(f_lim[0], m["force_N"][inside].min()), max(f_lim[1], m["force_N"][inside].max())]
         k_lim = [min(k_lim[0], m["stiffness_N_per_m"][inside].min()),
                  max(k_lim[1], m["stiffness_N_per_m"][inside].max())]
-        if m["static_sag_m"] > 1e-6:  # the linear spring that sags as much
+        if m["static_sag_m"] > 1e-6 and curves["sag_from_unloaded"]:  # linear, as much sag
             k_lin = m["load_N"] / m["static_sag_m"]
             axf.plot(l_mm, m["load_N"] - k_lin * curves["deflection_m"], "--", color="grey",
                      lw=0.9, label=f"linear, same sag {m['static_sag_m'] * 1e3:.1f} mm")
@@ -195,12 +200,14 @@ def isolator_curves_figure(curves: dict):
                         label=f"linear, same sag {m['static_sag_m'] * 1e3:.1f} mm")
             k_lim[1] = max(k_lim[1], k_lin)
     q = curves["qzs"]
-    if q:  # the working range is a band of static loads, the same for every mount
+    if q and not q["levelled"]:  # the working range: a band of static loads, alike per mount
         lo, hi = q["load_range_N"]
         mlo, mhi = q["patient_mass_range_kg"]
         axf.axhspan(lo, hi, color="tab:green", alpha=0.12,
                     label=f"QZS working range {lo:.0f}-{hi:.0f} N/mount "
                           f"(patient {mlo:.0f}-{mhi:.0f} kg)")
+        f_lim = [min(f_lim[0], lo), max(f_lim[1], hi)]
+    if q:
         for n_g, ms in enumerate(groups.values()):  # horizontal position l = -D_s, k = k_dyn
             D = q["equilibrium_offset_m"][ms[0]["mount"] - 1]
             for ax in (axf, axk):
@@ -208,7 +215,6 @@ def isolator_curves_figure(curves: dict):
                            label="horizontal position (QZS)" if n_g == 0 and ax is axf else None)
         axk.axhline(q["k_dyn_N_per_m"] / 1e3, color="tab:green", ls=":", lw=1,
                     label=f"k_dyn = {q['k_dyn_N_per_m']:.0f} N/m at the horizontal position")
-        f_lim = [min(f_lim[0], lo), max(f_lim[1], hi)]
     if clr:
         for ax in (axf, axk):
             for s in (-1, 1):
@@ -225,8 +231,11 @@ def isolator_curves_figure(curves: dict):
     axf.legend(fontsize=8, loc="upper right")
     axk.legend(fontsize=8, loc="upper right")
     title = f"{curves['variant']}: quasi-static force-deflection (zero velocity and states)"
-    if curves["variant"] == "SelfLevelling":
+    if curves["variant"] in ("SelfLevelling", "LevelledSemiActive"):
         title += "\nactuator held; levelling restores the static height (static deflection 0)"
+    elif q and q["levelled"]:
+        title += (f"\npreload screw puts every load of {q['load_range_N'][0]:.0f}-"
+                  f"{q['load_range_N'][1]:.0f} N/mount at the QZS point (static deflection 0)")
     axf.set_title(title, fontsize=10)
     fig.tight_layout()
     return fig

@@ -122,6 +122,11 @@ class LevellingQZS(LevellingActuator, QuasiZeroStiffness):
     def _fz(self, m, lz, wz, x, u):
         return super()._fz(m, lz, wz, x, u) + self._q[0] * x[m.j]
 
+    def levelled(self) -> bool:
+        """True when every load the screw holds sits at the QZS point (self-adjusting, or the
+        knob set for each mount's own load)."""
+        return self._knob == 0.0
+
     def load_range(self) -> tuple[float, float]:
         """Local z loads the mount carries within its working range: with a set knob, the
         QZS working range about ``knob_load`` (QuasiZeroStiffness.load_range); otherwise every
