@@ -147,7 +147,7 @@ def test_build_writes_every_fmu_valid_and_prune_cache_keeps_only_this_version(tm
     assert p.returncode == 0, p.stderr
     scripts = sorted(Path(__file__).resolve().parents[1].glob("fmus/*/sfmi_*.py"))
     built = sorted((tmp_path / "b").glob("*.fmu"))
-    assert len(built) == len(scripts) == 10
+    assert len(built) == len(scripts) == 12
     for fmu in built:
         assert re.search(rf"^{fmu.stem}\s+\S+\s+valid$", p.stdout, re.M), fmu.stem
         with zipfile.ZipFile(fmu) as zf:

@@ -27,7 +27,7 @@ def fz(out, mount=1):
 # ---- contract -----------------------------------------------------------------------------
 
 def test_all_variants_have_the_port_lists_of_ports():
-    assert len(VARIANTS) == 6
+    assert len(VARIANTS) == 8
     for cls in VARIANTS.values():
         assert cls.input_names() == ports.isolator_inputs()
         assert cls.output_names() == ports.isolator_outputs()

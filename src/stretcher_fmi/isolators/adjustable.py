@@ -62,7 +62,7 @@ from .base import N, common_params
 from .elements import qzs_force, skyhook_coefficient, valve_rate
 from .levelling import LEVEL_STATES, LevellingActuator, SelfLevelling, levelling_params
 from .qzs import QuasiZeroStiffness
-from .variants import SKYHOOK_PARAMS, VALVE_STATES, SemiActive, valve_step
+from .variants import SKYHOOK_PARAMS, VALVE_STATES, SemiActive, skyhook_setup, valve_step
 
 
 def _described(params, **descriptions):
@@ -159,11 +159,7 @@ class LevelledSemiActive(SelfLevelling):
 
     def _z_setup(self):
         super()._z_setup()
-        p = self.p
-        self._sky = (p["c_sky"], p["c_min"], p["c_max"])
-        self._tau = p["valve_tau"]
-        if p["c_min"] > p["c_max"]:
-            self._problem("c_min", f"= {p['c_min']:g} exceeds c_max = {p['c_max']:g}")
+        skyhook_setup(self)
 
     def _active_states(self):
         return not self.p["level_frozen"] or self.p["valve_tau"] > 0.0

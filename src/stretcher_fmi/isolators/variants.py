@@ -333,6 +333,16 @@ VALVE_STATES = tuple(State(f"valve{i}_c", "N.s/m",
                      for i in range(1, N + 1))
 
 
+def skyhook_setup(iso) -> None:
+    """The skyhook's constants on an isolator with ``SKYHOOK_PARAMS``: ``_sky`` = (c_sky,
+    c_min, c_max), ``_tau`` = valve_tau, and the c_min ≤ c_max check."""
+    p = iso.p
+    iso._sky = (p["c_sky"], p["c_min"], p["c_max"])
+    iso._tau = p["valve_tau"]
+    if p["c_min"] > p["c_max"]:
+        iso._problem("c_min", f"= {p['c_min']:g} exceeds c_max = {p['c_max']:g}")
+
+
 def valve_step(mounts, x, k0, u, r, h, n, tau, sky, velocities):
     """The skyhook valves' exact exponential response over one step of n sub-steps, to the
     command at each sub-step's middle (inputs u + r·t there): c ← c_cmd + (c − c_cmd)·e^(−dt/τ)
@@ -378,11 +388,7 @@ class SemiActive(_RopeZ):
 
     def _z_setup(self):
         super()._z_setup()
-        p = self.p
-        self._sky = (p["c_sky"], p["c_min"], p["c_max"])
-        self._tau = p["valve_tau"]
-        if p["c_min"] > p["c_max"]:
-            self._problem("c_min", f"= {p['c_min']:g} exceeds c_max = {p['c_max']:g}")
+        skyhook_setup(self)
 
     def _active_states(self):
         return self.p["valve_tau"] > 0.0
