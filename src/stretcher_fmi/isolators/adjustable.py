@@ -17,8 +17,8 @@ vertical spring's base. ``level_frozen`` picks the mode:
   knob is turned for this patient), then held. The static point solves P_k + F(d_s) = W_z:
   d_s = 0 when P_k = W_z, and with P_k ≠ W_z the equilibrium moves off the QZS point exactly as
   QuasiZeroStiffness's does off ``qzs_design_load`` (same law, same d_s).
-- 0, self-adjusting: the screw starts at s0 = W_z/k_v (d_s = 0) and follows
-  ṡ = clip(−d/τ_s, ±``level_rate``) within [0, ``level_stroke``] (elements.levelling_rate),
+- 0, self-adjusting (``knob_load`` ignored): the screw starts at s0 = W_z/k_v (d_s = 0) and
+  follows ṡ = clip(−d/τ_s, ±``level_rate``) within [0, ``level_stroke``] (levelling_rate),
   τ_s = τ·k_v/k_dyn with τ = ``level_tau`` and k_dyn = ``qzs_factor``·k_v. Why the gain: a
   screw movement Δs moves the deck quasi-statically by (k_v/k_dyn)·Δs, so with τ_s the deck's
   height error decays as e^(−t/τ), as SelfLevelling's does (linearised about d = 0 the slow
