@@ -4,7 +4,7 @@ own functions in a plain venv that has fmpy and numpy and not this package.
 All Python FMUs of a process share one interpreter (sys.modules, numpy, pythonfmu), so each
 FMU carries its physics under a name of its own, sfmi_<model identifier>_<source hash>:
 - every FMU still instantiates after fmpy.simulate_fmu has removed the folder of the FMU
-  simulated before it (forwards and backwards through all ten), with the result it gives alone;
+  simulated before it (forwards and backwards through all of them), with the result it gives alone;
 - two builds of different sources in one process each run their own code;
 - fmpy's SSP master (fmpy.ssp.simulation.simulate_ssp, Jacobi, no exchange in initialisation
   mode) on the exported .ssp against our Jacobi deck a_w,z: an expected failure while fmpy
@@ -77,7 +77,7 @@ def slave_module(fmu: Path) -> str:
 
 
 def test_each_fmu_runs_after_the_folder_of_another_is_removed(fmu_paths, plain_python, tmp_path):
-    """simulate_fmu on all ten, one after another, then in reverse order, in one process: each
+    """simulate_fmu on every FMU, one after another, then in reverse order, in one process: each
     run equals the same FMU simulated alone in a fresh process."""
     runs = [[str(fmu_paths[name]), off_rest_start_values(fmu_paths[name])] for name in ALL]
     job = {"kind": "sequence", "stop": 0.05, "interval": 0.005}

@@ -27,7 +27,7 @@ def fz(out, mount=1):
 # ---- contract -----------------------------------------------------------------------------
 
 def test_all_variants_have_the_port_lists_of_ports():
-    assert len(VARIANTS) == 7
+    assert len(VARIANTS) == 9
     shared = ports.isolator_outputs()  # then a variant's own outputs (ActiveSkyhook's actuators)
     for cls in VARIANTS.values():
         assert cls.input_names() == ports.isolator_inputs()
