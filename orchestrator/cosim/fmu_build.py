@@ -145,20 +145,43 @@ def ensure_fmus(cache_dir: Path | None = None, names: list[str] | None = None) -
         if name not in scripts:
             raise InputError(f"unknown FMU '{name}' (known: {', '.join(scripts)})")
         result[name] = cache_dir / f"{name}.fmu"
-    for name in wanted:  # the cache is trusted on its content, not on a time stamp
-        why = damage(result[name]) if result[name].exists() else None
-        if why:
-            print(f"stretcher-fmi: the cached {name}.fmu is damaged ({why}); rebuilding it",
-                  file=sys.stderr, flush=True)
-            result[name].unlink(missing_ok=True)
-    missing = [n for n in wanted if not result[n].exists()]
-    if missing:
-        print(f"stretcher-fmi: building FMUs {', '.join(missing)} for this source version into "
-              f"{cache_dir} (once; cached afterwards)", file=sys.stderr, flush=True)
-        build_in_subprocess(cache_dir, missing)
-        for name in missing:
-            record_digest(result[name])
+    if all(result[n].exists() and damage(result[n]) is None for n in wanted):
+        return result  # the common case: no lock taken
+    with _build_lock(cache_dir):  # two processes on a cold cache: one builds, one waits
+        for name in wanted:  # the cache is trusted on its content, not on a time stamp
+            why = damage(result[name]) if result[name].exists() else None
+            if why:
+                print(f"stretcher-fmi: the cached {name}.fmu is damaged ({why}); rebuilding it",
+                      file=sys.stderr, flush=True)
+                result[name].unlink(missing_ok=True)
+        missing = [n for n in wanted if not result[n].exists()]
+        if missing:
+            print(f"stretcher-fmi: building FMUs {', '.join(missing)} for this source version "
+                  f"into {cache_dir} (once; cached afterwards)", file=sys.stderr, flush=True)
+            build_in_subprocess(cache_dir, missing)
+            for name in missing:
+                record_digest(result[name])
     return result
+
+
+class _build_lock:
+    """An exclusive advisory lock on the cache folder (released when the process ends, so a
+    killed build never leaves it held)."""
+
+    def __init__(self, cache_dir: Path):
+        self.path = Path(cache_dir) / ".build.lock"
+
+    def __enter__(self):
+        import fcntl
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.fh = open(self.path, "a")
+        fcntl.flock(self.fh, fcntl.LOCK_EX)
+        return self
+
+    def __exit__(self, *exc):
+        import fcntl
+        fcntl.flock(self.fh, fcntl.LOCK_UN)
+        self.fh.close()
 
 
 def _digest(path: Path) -> str:
