@@ -103,6 +103,20 @@ def verdicts(study: dict) -> dict:
                             f"variance lies there: η ≤ {b['eta_bound_pct']:.0f} % in heave for "
                             f"any linear passive mount — the static limit holds it below the "
                             f"target, not the optimiser")
+        if cls == "semi-active" and target is not None and not v["met"]:
+            act = study["recommended"].get("active")
+            pas = rec.get("passivity") or {}
+            if act is not None and act["fmu"].get("ok") and "share" in pas:
+                a_eta = _eta(act["fmu"])
+                a_pow = max(x["power_w"] for x in act["fmu"]["roads"].values())
+                v["why"] = (f"a damper only dissipates: it gives the skyhook force "
+                            f"−c_sky·v_deck only while the deck's velocity and the mount's "
+                            f"relative velocity share a sign ({100 * pas['share']:.0f} % of the "
+                            f"time on gravel, {pas['patient_mass']:g} kg) and only up to "
+                            f"c_max·|l̇|, else it stays at c_min; the active skyhook, whose force "
+                            f"can also push, reaches {a_eta:.1f} % with {a_pow:.1f} W mean on "
+                            f"the same roads and patients. Largest use of a limit: "
+                            f"{v.get('binding', 'n/a')}")
         if "why" not in v and not v["met"]:
             v["why"] = v.get("binding") or v.get("error") or "see the variants table"
         out[cls] = v
@@ -147,6 +161,19 @@ def markdown(study: dict, ver: dict, figs: dict) -> str:
                  f"{_f(max(h.values()) if h else None, '{:.3f}')} | {_f(v['static_mm'])} | "
                  f"{_f(v['road_stroke_mm'])} / {_f(v['bump_stroke_mm'])} of "
                  f"{_f(v['clearance_mm'], '{:g}')} | {_f(v['power_w'])} |")
+    act = study["recommended"].get("active")
+    if act is not None:
+        from stretcher_fmi.isolators import VARIANTS
+        cls_ = VARIANTS[act["variant"]]
+        lim = {n: act["design"].get(f"Isolator.{n}", cls_.parameter_spec(n).default)
+               for n in ("act_force_max", "act_power_max", "act_bandwidth")
+               if any(p.name == n for p in cls_.parameter_specs())}
+        if lim:
+            L += ["", f"The active bound at its actuator's limits (per mount): force "
+                      f"{lim['act_force_max']:g} N, power {lim['act_power_max']:g} W, bandwidth "
+                      f"{lim['act_bandwidth']:g} Hz (an assumed voice-coil / linear-motor class, "
+                      f"fmus/isolator_active/README.md); power is the mean the drives supply, "
+                      f"summed over the mounts."]
     L += ["", "Why a target is missed, or what holds each design:", ""]
     for cls in CLASS_ORDER:
         v = ver[cls]

@@ -120,6 +120,9 @@ class DesignStudy:
             rec["detail"] = design_detail(rec["variant"], rec["design"],
                                           {"Occupant.patient_mass": mass},
                                           duration=self.b.detail_duration, backend="monolithic")
+        semi = recommended.get("semi-active")
+        if semi is not None:
+            semi["passivity"] = self._passivity(semi)
         return {"budget": self.b.__dict__, "seed": self.seed, "masses": list(self.masses),
                 "quantile": self.quantile, "targets": TARGETS, "limit_mm": LIMIT_MM,
                 "executor": self.ex.describe(), "runs": runs, "candidates": candidates,
@@ -156,6 +159,24 @@ class DesignStudy:
             if k not in rec or _rank(c) > _rank(rec[k]):
                 rec[k] = c
         return rec
+
+    def _passivity(self, rec) -> dict:
+        """How often a damper could realise the skyhook force −c_sky·v_deck at all: only while
+        the deck's absolute velocity and the mount's relative velocity have the same sign
+        (a damper's force opposes l̇; it cannot push the deck the way l̇ goes). From one
+        monolithic drive on gravel at the design's limiting patient, mount 1."""
+        from .design_eval import drive
+        mass = rec["detail_mass"]
+        spec = replace(self.spec(rec["variant"], "monolithic"), masses=()).at_mass(mass)
+        try:
+            d = drive(spec, "gravel", rec["design"], duration=self.b.detail_duration)
+        except Exception as exc:  # noqa: BLE001 - a figure for the report, never fatal
+            return {"error": " ".join(str(exc).split())}
+        v_deck, v_floor = d.get("Occupant.top1_vz"), d.get("Vehicle.mount1_vz")
+        if v_deck is None or v_floor is None:
+            return {"error": "the drive records no mount velocities"}
+        same = v_deck * (v_deck - v_floor) > 0.0
+        return {"share": float(same.mean()), "road": "gravel", "patient_mass": mass}
 
     def _sensitivity(self, rec, screen) -> list[dict]:
         items, keys = [], []
