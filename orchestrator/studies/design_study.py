@@ -47,7 +47,8 @@ CLASSES = (
       "Isolator.cz=20:2000", "Isolator.qzs_design_load=200:400")),
     ("adjustable passive", "SelfLevelling", "linear",
      ("Isolator.kz=2500:20000", "Isolator.cz=20:3000")),
-    ("adjustable passive", "LevellingQZS", "linear",
+    # the QZS geometry leaves its tangent within millimetres: every linear drive falls back
+    ("adjustable passive", "LevellingQZS", "monolithic",
      ("Isolator.kz=10000:60000", "Isolator.qzs_factor=0.02:0.5", "Isolator.qzs_L0=0.055:0.15",
       "Isolator.cz=20:2000")),
     ("semi-active", "SemiActive", "monolithic",
@@ -73,7 +74,7 @@ class Budget:
     detail_duration: float
 
 
-FULL = Budget("full", 20.0, 16, 8, 12, 6, True, 20.0)
+FULL = Budget("full", 20.0, 12, 6, 8, 5, True, 20.0)
 QUICK = Budget("quick", 8.0, 6, 2, 4, 2, False, 10.0)
 
 
