@@ -202,10 +202,8 @@ def evaluate(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -> dic
     # every mass's static check first: a design too soft for the heaviest patient is not driven
     try:
         statics = [static_state(spec.at_mass(m), design) for m in spec.masses]
-    except (StretcherError, ArithmeticError, ValueError, RuntimeError,
-            np.linalg.LinAlgError) as exc:
-        out["ok"] = False
-        out["error"] = f"{type(exc).__name__}: " + " ".join(str(exc).split())
+    except EVAL_ERRORS as exc:
+        _failed(out, exc)
         out["wall_s"] = time.perf_counter() - t0
         return out
     out["static_mm"] = max(s for s, _ in statics)
@@ -248,12 +246,19 @@ def _evaluate_one(design: dict, spec: EvalSpec, fmu_paths: dict | None = None) -
             if spec.bump:
                 drive = _drive(spec, "bump", design, fmu_paths, spec.bump_duration, out["notes"])
                 out["bump"] = bump_metrics(drive, clr)
-    except (StretcherError, ArithmeticError, ValueError, RuntimeError,
-            np.linalg.LinAlgError) as exc:
-        out["ok"] = False
-        out["error"] = f"{type(exc).__name__}: " + " ".join(str(exc).split())
+    except EVAL_ERRORS as exc:
+        _failed(out, exc)
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+# what a failing design raises: recorded on its result, never raised (module docstring)
+EVAL_ERRORS = (StretcherError, ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError)
+
+
+def _failed(out: dict, exc: BaseException) -> None:
+    out["ok"] = False
+    out["error"] = f"{type(exc).__name__}: " + " ".join(str(exc).split())
 
 
 def drive(spec: EvalSpec, road: str, design: dict, fmu_paths: dict | None = None,
