@@ -7,7 +7,7 @@ import sys
 from ..files import ResultFolder, to_json
 from .common import add_jobs_arguments, add_output_arguments
 
-STEPS = {"thesis": 14, "design": 12}
+STEPS = {"thesis": 14, "design": 11}  # progress() calls of each study
 
 
 def register(sub) -> None:
