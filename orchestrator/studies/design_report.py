@@ -102,7 +102,9 @@ def verdicts(study: dict) -> dict:
                             f"{100 * b['share_below']:.0f} % of the Wk-weighted gravel floor "
                             f"variance lies there: η ≤ {b['eta_bound_pct']:.0f} % in heave for "
                             f"any linear passive mount — the static limit holds it below the "
-                            f"target, not the optimiser")
+                            f"target, not the optimiser; a QZS mechanism has its low stiffness "
+                            f"at its design load only, and the other patients sit off it, "
+                            f"where it is stiffer")
         if cls == "semi-active" and target is not None and not v["met"]:
             act = study["recommended"].get("active")
             pas = rec.get("passivity") or {}
@@ -115,8 +117,7 @@ def verdicts(study: dict) -> dict:
                             f"time on gravel, {pas['patient_mass']:g} kg) and only up to "
                             f"c_max·|l̇|, else it stays at c_min; the active skyhook, whose force "
                             f"can also push, reaches {a_eta:.1f} % with {a_pow:.1f} W mean on "
-                            f"the same roads and patients. Largest use of a limit: "
-                            f"{v.get('binding', 'n/a')}")
+                            f"the same roads and patients. Limits: {v.get('binding', 'n/a')}")
         if "why" not in v and not v["met"]:
             v["why"] = v.get("binding") or v.get("error") or "see the variants table"
         out[cls] = v
