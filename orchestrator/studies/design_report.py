@@ -45,17 +45,34 @@ def passive_bound(floor_f, floor_psd, m_deck: float, m_min: float, m_max: float,
             "eta_bound_pct": (1.0 - math.sqrt(share)) * 100.0 if math.isfinite(share) else math.nan}
 
 
-def binding(res: dict, limit_mm: float = LIMIT_MM) -> str:
-    """Which constraint the design sits at, with its margin."""
+def binding(res: dict, limit_mm: float = LIMIT_MM, extra=()) -> str:
+    """Which constraint the design sits at, with its margin (``extra``: more (use, text))."""
     clr = res["clearance_mm"]
     road_stroke = max(r["stroke_mm"] for r in res["roads"].values())
     bump = (res.get("bump") or {}).get("stroke_mm", 0.0)
     parts = [(res["static_mm"] / limit_mm, f"static deflection {res['static_mm']:.1f} of "
                                            f"{limit_mm:g} mm at the heaviest patient"),
              (bump / clr, f"bump stroke {bump:.1f} of {clr:g} mm limiter clearance"),
-             (road_stroke / clr, f"road stroke {road_stroke:.1f} of {clr:g} mm")]
+             (road_stroke / clr, f"road stroke {road_stroke:.1f} of {clr:g} mm"), *extra]
     use, text = max(parts)
     return text + (" (binding)" if use > 0.9 else " (largest use of a limit)")
+
+
+def levelling_use(variant: str, design: dict, m_deck: float, m_max: float,
+                  g: float = 9.81) -> list:
+    """[(use, text)] of a levelling actuator's stroke holding the heaviest patient: its static
+    extension s0 = W/k per mount (W the heaviest patient's share, centred) against
+    level_stroke; [] for a variant without one."""
+    from stretcher_fmi.isolators import VARIANTS
+    cls = VARIANTS.get(variant)
+    names = {p.name for p in cls.parameter_specs()} if cls else set()
+    if "level_stroke" not in names:
+        return []
+    get = lambda n: float(design.get(f"Isolator.{n}", cls.parameter_spec(n).default))  # noqa: E731
+    s0 = (m_deck + m_max) * g / 4.0 / get("kz")
+    stroke = get("level_stroke")
+    return [(s0 / stroke, f"levelling actuator {1e3 * s0:.0f} of {1e3 * stroke:g} mm stroke "
+                          f"to hold {m_max:g} kg")]
 
 
 def verdicts(study: dict) -> dict:
@@ -86,7 +103,8 @@ def verdicts(study: dict) -> dict:
         v["met"] = bool(target is None or (rec["feasible"] and worst >= target))
         v["gap_points"] = None if target is None else worst - target
         if res.get("ok"):
-            v["binding"] = binding(res)
+            v["binding"] = binding(res, extra=levelling_use(rec["variant"], rec["design"],
+                                                            m_deck, max(masses)))
         if cls == "passive" and target is not None and not v["met"]:
             d = rec.get("detail") or {}
             gravel = (d.get("roads") or {}).get("gravel") or {}
@@ -111,17 +129,32 @@ def verdicts(study: dict) -> dict:
             if act is not None and act["fmu"].get("ok") and "share" in pas:
                 a_eta = _eta(act["fmu"])
                 a_pow = max(x["power_w"] for x in act["fmu"]["roads"].values())
-                v["why"] = (f"a damper only dissipates: it gives the skyhook force "
+                v["why"] = (f"A damper only dissipates: it gives the skyhook force "
                             f"−c_sky·v_deck only while the deck's velocity and the mount's "
                             f"relative velocity share a sign ({100 * pas['share']:.0f} % of the "
                             f"time on gravel, {pas['patient_mass']:g} kg) and only up to "
                             f"c_max·|l̇|, else it stays at c_min; the active skyhook, whose force "
                             f"can also push, reaches {a_eta:.1f} % with {a_pow:.1f} W mean on "
                             f"the same roads and patients. Limits: {v.get('binding', 'n/a')}")
+        contained = _contained_passive(study) if cls == "semi-active" else None
+        if contained and math.isfinite(worst) and worst < contained:
+            v["not_converged"] = True
+            v["why"] = (f"not converged: {worst:.1f} % is below SelfLevelling's {contained:.1f} %, "
+                        f"which a levelled semi-active damper contains (c_sky = 0 keeps the "
+                        f"valve at c_min: a damper cz + c_min); this budget did not find it (a larger one, or the passive "
+                        f"design as a start, would). " + v.get("why", ""))
         if "why" not in v and not v["met"]:
             v["why"] = v.get("binding") or v.get("error") or "see the variants table"
         out[cls] = v
     return out
+
+
+def _contained_passive(study: dict) -> float | None:
+    """The FMU worst-case η of SelfLevelling, the passive support LevelledSemiActive contains."""
+    for c in study.get("candidates", []):
+        if c["variant"] == "SelfLevelling" and (c.get("fmu") or {}).get("ok") and c.get("feasible"):
+            return _eta(c["fmu"])
+    return None
 
 
 def _f(x, fmt="{:.1f}"):
@@ -204,7 +237,8 @@ def markdown(study: dict, ver: dict, figs: dict) -> str:
             continue
         s = rec["sensitivity"]
         L += [f"**{cls}: {rec['variant']}** (worst η {_f(s['worst_eta'])} % on the {s['screen']} "
-              f"screen)", "", "| parameter | −20 % | +20 % |", "|---|---|---|"]
+              f"screen; a cell is the change of the worst-case η in points, + = better)", "",
+              "| parameter | −20 % | +20 % |", "|---|---|---|"]
         by = {}
         for r in s["rows"]:
             why = "; ".join(r.get("violations") or [])
@@ -218,7 +252,11 @@ def markdown(study: dict, ver: dict, figs: dict) -> str:
         for name, cells in by.items():
             L.append(f"| {name} | {cells.get(0.8, 'n/a')} | {cells.get(1.2, 'n/a')} |")
         L.append("")
-    L += ["## Figures", ""]
+    L += ["## Figures", "",
+          "Each recommended design is drawn at the patient that limits its η (in its legend); "
+          "the tables above are the worst case over every patient, so a bump stroke in a "
+          "figure can be below the table's. Power is the force actuators' (ActiveSkyhook); "
+          "the slow levelling actuators' is not modelled (0 W).", ""]
     for key, path in figs.items():
         L.append(f"![{key}]({Path(path).name})")
     return "\n".join(L) + "\n"
