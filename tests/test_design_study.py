@@ -64,10 +64,10 @@ def test_verdicts_targets_gaps_and_the_binding_limit():
 def test_levelling_stroke_use_closed_form():
     """A levelling actuator holds the heaviest patient at s0 = W/kz per mount."""
     from orchestrator.studies.design_report import levelling_use
-    (use, text), = levelling_use("SelfLevelling", {"Isolator.kz": 2597.0}, 40.0, 50.0, 110.0)
+    (use, text), = levelling_use("SelfLevelling", {"Isolator.kz": 2597.0}, 40.0, 110.0)
     s0 = (40.0 + 110.0) * G / 4 / 2597.0
     assert use == pytest.approx(s0 / 0.15) and "142 of 150 mm" in text
-    assert levelling_use("Damped", {}, 40.0, 50.0, 110.0) == []
+    assert levelling_use("Damped", {}, 40.0, 110.0) == []
 
 
 def test_study_input_errors_before_any_work(tmp_path):
