@@ -187,8 +187,8 @@ def print_report(rep: dict) -> None:
         how = (f"the {cfg['quantile']:g}-quantile of the unfavourable tail" if cfg["quantile"]
                else "the worst case")
         print(f"robust: every figure is {how} over patients "
-              f"{', '.join(f'{m:g}' for m in cfg['masses'])} kg (static deflection at the "
-              f"heaviest)")
+              f"{', '.join(f'{m:g}' for m in cfg['masses'])} kg on {' and '.join(cfg['roads'])} "
+              f"(static deflection at the heaviest)")
     if rep["failures"]:
         print(f"failed designs (penalised): {rep['failures'][0]['error']}"
               + (f" (+{len(rep['failures']) - 1} more)" if len(rep["failures"]) > 1 else ""))
