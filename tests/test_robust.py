@@ -104,6 +104,10 @@ def test_started_sampling_puts_the_given_design_first():
     from orchestrator.studies.optimize import _algorithm
     x = _algorithm(cfg).ask().get("X")
     assert np.allclose(x[0], [2737.0, 651.25]) and len(x) == 4
+    from dataclasses import replace
+    two = replace(cfg, starts=((("Isolator.kz", 5000.0), ("Isolator.cz", 100.0)),))
+    x = _algorithm(two).ask().get("X")
+    assert np.allclose(x[:2], [[2737.0, 651.25], [5000.0, 100.0]]) and len(x) == 4
     assert np.allclose(encode(cfg, {"Isolator.kz": 1e6}), [40000.0, 2010.0])  # clipped, middle
 
 

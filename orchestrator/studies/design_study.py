@@ -97,6 +97,7 @@ class DesignStudy:
             parsed = [parse_var(v, variant) for v in variables]
             cfg = OptimizeConfig(
                 isolator=variant, variables=parsed, start=_defaults(variant, parsed),
+                starts=_contained_starts(variant, runs),
                 objectives=parse_objectives("efficiency"), roads=ROADS,
                 duration=self.b.duration, max_static_mm=LIMIT_MM, check_bump=True,
                 pop=self.b.pop_nl if nl else self.b.pop, gens=self.b.gens_nl if nl else self.b.gens,
@@ -199,6 +200,21 @@ class DesignStudy:
                          "static_mm": res.get("static_mm"), "feasible": _feasible(res),
                          "violations": violations(res), "error": res.get("error")})
         return {"screen": screen, "worst_eta": ref, "rows": rows}
+
+
+def _contained_starts(variant: str, runs: dict) -> tuple:
+    """The passive design a combined variant contains, as a start of its GA: LevelledSemiActive
+    with c_sky = 0 keeps its valve at c_min, i.e. SelfLevelling's spring with a damper
+    cz + c_min; so its search starts no worse than the best SelfLevelling already found."""
+    rep = (runs.get("SelfLevelling") or {}).get("report") or {}
+    if variant != "LevelledSemiActive" or not rep.get("best"):
+        return ()
+    d = rep["best"][0]["design"]
+    c = d.get("Isolator.cz", 300.0)
+    cz = min(c, 300.0)  # the study's bounds: cz and c_min each 0..300
+    return ((("Isolator.kz", d.get("Isolator.kz", 2737.0)), ("Isolator.c_sky", 0.0),
+             ("Isolator.c_min", min(c - cz, 300.0)), ("Isolator.c_max", 1000.0),
+             ("Isolator.cz", cz)),)
 
 
 def _defaults(variant: str, variables) -> tuple:

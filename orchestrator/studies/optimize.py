@@ -66,6 +66,7 @@ class OptimizeConfig:
     speed_kmh: float | None = None
     masses: tuple = ()               # patient masses judged over (robust); (): the scenario's
     start: tuple = ()                # ((key, value), ...): one design the first generation holds
+    starts: tuple = ()               # more such designs (e.g. a passive design it contains)
     quantile: float | None = None    # None: the worst case over the masses
 
     def __post_init__(self):
@@ -179,7 +180,8 @@ def _algorithm(config: OptimizeConfig):
     xu = np.array([v.bounds[1] for v in config.variables])
     problem = Problem(n_var=len(xl), n_obj=len(config.objectives),
                       n_ieq_constr=config.n_constraints(), xl=xl, xu=xu)
-    sampling = _StartedLHS(encode(config, dict(config.start))) if config.start else LHS()
+    known = [d for d in (config.start, *config.starts) if d][:config.pop]
+    sampling = _StartedLHS([encode(config, dict(d)) for d in known]) if known else LHS()
     if len(config.objectives) == 1:
         from pymoo.algorithms.soo.nonconvex.ga import GA
         from pymoo.operators.selection.tournament import TournamentSelection
@@ -192,15 +194,16 @@ def _algorithm(config: OptimizeConfig):
     return algo
 
 
-def _StartedLHS(x0):
-    """pymoo's Latin hypercube with its first sample replaced by a known design (e.g. the
-    variant's defaults), so a small budget never reports worse than the starting point."""
+def _StartedLHS(x0s):
+    """pymoo's Latin hypercube with its first samples replaced by known designs (e.g. the
+    variant's defaults), so a small budget never reports worse than its starting points."""
     from pymoo.operators.sampling.lhs import LHS
 
     class StartedLHS(LHS):
         def _do(self, problem, n_samples, *args, **kwargs):
             X = super()._do(problem, n_samples, *args, **kwargs)
-            X[0] = x0
+            for k, x0 in enumerate(x0s[:len(X)]):
+                X[k] = x0
             return X
     return StartedLHS()
 
