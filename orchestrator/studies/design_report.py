@@ -136,6 +136,10 @@ def verdicts(study: dict) -> dict:
                             f"c_max·|l̇|, else it stays at c_min; the active skyhook, whose force "
                             f"can also push, reaches {a_eta:.1f} % with {a_pow:.1f} W mean on "
                             f"the same roads and patients. Limits: {v.get('binding', 'n/a')}")
+        if cls == "semi-active" and not v["met"] and not rec["design"].get("Isolator.c_sky", 1.0):
+            v["why"] = ("the best semi-active design found is the passive spring it contains "
+                        "(c_sky = 0: the valve stays at c_min): on this budget the skyhook "
+                        "improved no patient's worst case. " + v.get("why", ""))
         contained = _contained_passive(study) if cls == "semi-active" else None
         if contained and math.isfinite(worst) and worst < contained:
             v["not_converged"] = True
