@@ -78,7 +78,8 @@ def levelling_use(variant: str, design: dict, m_deck: float, m_max: float,
 def verdicts(study: dict) -> dict:
     """Per class: the recommended design, its worst-case figures, target, met, gap, why."""
     out = {}
-    m_deck = 40.0
+    from stretcher_fmi.occupant import Occupant
+    m_deck = float(Occupant.parameter_spec("deck_mass").default)  # the study drives the default deck
     masses = study["masses"]
     for cls in CLASS_ORDER:
         rec = study["recommended"].get(cls)
