@@ -197,12 +197,12 @@ def test_each_fmu_alone_with_its_default_inputs_is_at_rest(fmu_paths):
 @pytest.mark.slow
 def test_a_master_that_sets_inputs_only_from_the_first_step(fmu_paths):
     from fmu_host import Host
-    forces = [f"mount{i}_f{a}" for i in range(1, 5) for a in "xyz"]
+    forces = [f"deck_force{i}_{a}" for i in range(1, 5) for a in "xyz"]
 
     def first_step(fz):
         h = Host(fmu_paths["Vehicle"], f"vehicle_{fz}")
         h.initialize()  # no input set in initialisation mode
-        h.set_real(forces, [fz if f.endswith("fz") else 0.0 for f in forces])
+        h.set_real(forces, [fz if f.endswith("_z") else 0.0 for f in forces])
         h.do_step(0.0, 1e-3)
         az = h.get_real(["body_az"])[0]
         warnings = [m for s, m in h.messages if s == 1]  # fmi2Warning
@@ -210,16 +210,16 @@ def test_a_master_that_sets_inputs_only_from_the_first_step(fmu_paths):
         return az, warnings
 
     # the default stretcher's weight, as the chain delivers it: no step load, no warning
-    az, warnings = first_step(-STATIC_LOAD)
+    az, warnings = first_step(STATIC_LOAD)
     assert abs(az) < 1e-9 and warnings == []
     # 350 N per mount instead: the difference is a step load on the body, and the FMU says
     # what the master must do. At the end of the step the body sees the inputs extrapolated
     # from the start values (input_extrapolation = 1): u + (u - u_start), so 2·ΣΔF / m_sprung
-    az, warnings = first_step(-350.0)
+    az, warnings = first_step(350.0)
     assert az == pytest.approx(2 * 4 * (STATIC_LOAD - 350.0) / 2700.0, rel=0.02)
     assert len(warnings) == 1
     assert "no input was set in initialisation mode" in warnings[0]
-    assert "mount1_fz -282.038 -> -350 N" in warnings[0] and "4 input(s) differ" in warnings[0]
+    assert "deck_force1_z 282.038 -> 350 N" in warnings[0] and "4 input(s) differ" in warnings[0]
     assert "before fmi2ExitInitializationMode" in warnings[0]
 
 

@@ -49,9 +49,9 @@ def test_pulled_inputs_follow_the_connections_and_their_factors(fmu_paths):
         for i in range(1, 5):
             for a in "xyz":
                 f = iso.out_buf[iso.out_index[f"force{i}_{a}"]]
-                # the deck gets the isolator's force, the floor its reaction (factor −1)
+                # deck and floor bodies get the isolator's force (the Vehicle applies −f)
                 assert occ.in_buf[occ.in_index[f"force{i}_{a}"]] == f
-                assert veh.in_buf[veh.in_index[f"mount{i}_f{a}"]] == -f
+                assert veh.in_buf[veh.in_index[f"deck_force{i}_{a}"]] == f
         assert abs(iso.out_buf[iso.out_index["force1_z"]]) > 100.0  # carries the deck
         # the Occupant's inputs are a contiguous block of Y: read in place, no copy
         assert np.shares_memory(occ.in_buf, master.Y)

@@ -22,10 +22,13 @@ def test_default_system_structure():
     assert list(system.elements) == ["Road", "Vehicle", "Isolator", "Occupant"]
     assert system.elements["Isolator"].source == "WireRope"
     n = ports.N_MOUNTS
-    # road 8 + per mount: 6 base + 6 top motion, 3 forces to deck + 3 reactions to floor
+    # road 8 + per mount: 6 base + 6 top motion, 3 deck forces to the Occupant + the same 3
+    # to the Vehicle (which applies the reaction): every connection an identity
     assert len(system.connections) == 8 + n * (12 + 6)
     reactions = [c for c in system.connections if c.end_element == "Vehicle" and c.start_element == "Isolator"]
-    assert len(reactions) == 3 * n and all(c.factor == -1.0 for c in reactions)
+    assert len(reactions) == 3 * n
+    assert all(c.end_connector == "deck_" + c.start_connector for c in reactions)
+    assert all(c.factor == 1.0 for c in system.connections)
     assert system.elements["Occupant"].parameters["patient_mass"] == 75.0
 
 

@@ -15,9 +15,10 @@ MDY = [0.275, -0.275, 0.275, -0.275]
 
 
 def stretcher_forces(mass=115.0):
-    """Static isolator forces on the floor (downward) for a centred stretcher load."""
+    """Static isolator forces on the deck (upward; the floor takes them downward) for a
+    centred stretcher load."""
     L = static_mount_loads(MDX, MDY, mass)
-    return [c for l in L for c in (0.0, 0.0, -l)]
+    return [c for l in L for c in (0.0, 0.0, l)]
 
 
 def idx(name):
@@ -32,7 +33,7 @@ def undamped_freqs(v):
 
 
 def test_ports_match_contract():
-    assert Vehicle.input_names() == ports.road_outputs() + ports.mount_forces(style="vehicle")
+    assert Vehicle.input_names() == ports.road_outputs() + ports.mount_forces("deck_force")
     assert Vehicle.output_names() == (ports.mount_motion("mount", accel=True) + ["floor_az"]
                                       + ["body_z", "body_roll", "body_pitch", "body_vz",
                                          "body_az"])
@@ -159,7 +160,7 @@ def test_static_sag_under_extra_mount_force():
     v.initialize(0.0, u0)
     u = list(u0)
     for i in range(4):
-        u[8 + 3 * i + 2] -= dF / 4
+        u[8 + 3 * i + 2] += dF / 4  # the deck pushes up, the floor down
     _settle(v, u)
     p = v.p
     a, b, L, kt = p["a"], p["b"], p["a"] + p["b"], p["tyre_k"]
@@ -186,7 +187,7 @@ def test_static_sag_axle_mode_springs_only():
     v.initialize(0.0, u0)
     u = list(u0)
     for i in range(4):
-        u[8 + 3 * i + 2] -= dF / 4
+        u[8 + 3 * i + 2] += dF / 4  # the deck pushes up, the floor down
     _settle(v, u)
     assert v.x[0] == pytest.approx(-dF / (4 * 70e3), rel=1e-9)
     assert abs(v.x[2]) < 1e-14
@@ -214,15 +215,16 @@ def test_mount_kinematics_pure_pitch_and_roll():
 
 def test_mount_forces_act_on_body():
     """From rest: vertical and fore-aft mount loads give heave, roll and pitch accelerations
-    of r × F over the inertias; no suspension force yet."""
+    of r × F over the inertias; no suspension force yet. The inputs are the isolator's
+    forces on the deck: the floor takes F = −input."""
     v = Vehicle()
     u0 = [0.0] * 20
     v.initialize(0.0, u0)
     p = v.p
     u = list(u0)
     Fz, Fx, i = -500.0, 200.0, 2  # mount 3 (rear left)
-    u[8 + 3 * i + 2] = Fz
-    u[8 + 3 * i] = Fx
+    u[8 + 3 * i + 2] = -Fz
+    u[8 + 3 * i] = -Fx
     rx, ry, rz = p["stretcher_x"] + MDX[i], p["stretcher_y"] + MDY[i], p["floor_z"]
     zdd = Fz / p["sprung_mass"]
     pdd = ry * Fz / p["Ixx"]

@@ -172,7 +172,7 @@ def main(args) -> int:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     scenarios = [scenario_from_args(args, isolator=v) for v in variants]
     from ..cosim.contract import variant_label
-    from ..cosim.scenario import driven_speed, prepare
+    from ..cosim.scenario import driven_speed, prepare, road_name
     from ..studies.screen import deck_heave
     from ..studies.thesis import damped_optimum_note
     params = {variant_label(sc.isolator): prepare(sc)[1] for sc in scenarios}
@@ -189,8 +189,10 @@ def main(args) -> int:
     ok = {n: r for n, r in results.items() if not isinstance(r, str)}
     failed = {n: r for n, r in results.items() if isinstance(r, str)}
     partial = any(r.partial for r in ok.values()) or NOT_RUN in failed.values()  # Ctrl-C
-    report = {"scenario": {"road": args.road, "speed_kmh": driven_speed(next(iter(params.values()))),
-                           "duration_s": args.duration, "step_s": args.step},
+    first_sc = scenarios[0]  # resolved by prepare (a --system's stored values filled in)
+    report = {"scenario": {"road": road_name(first_sc),
+                           "speed_kmh": driven_speed(next(iter(params.values()))),
+                           "duration_s": first_sc.duration, "step_s": first_sc.step},
               "variants": {n: dict(r.summary, deck_heave=heave[n]) for n, r in ok.items()},
               "failed": failed, "partial": partial,
               "notes": [HEAVE_NOTE] + [n for n in notes if n]}

@@ -28,6 +28,7 @@ def export(scenario, output: Path) -> Path:
     params = parameters_for(system, scenario)
     check_components(system, params)  # never export a system the run would refuse
     system.stop_time = system.start_time + scenario.duration
+    system.step_size = scenario.step
     paths = user_fmu_paths(scenario)
     ours = sorted({el.source for el in system.elements.values()} - set(paths))
     paths.update(ensure_fmus(names=ours) if ours else {})

@@ -34,15 +34,16 @@ def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) ->
                        help=f"isolator variant: {', '.join(ISOLATOR_VARIANTS)}, any case "
                             f"(default WireRope, or the one in --system)")
     add_isolator_fmu_argument(g)
-    g.add_argument("--road", default="gravel", metavar="ROAD",
-                   help=f"road: {ROAD_CHOICES} (default gravel = ISO 8608 class C at 40 km/h; "
-                        f"asphalt = class B at 60 km/h)")
+    g.add_argument("--road", default=None, metavar="ROAD",
+                   help=f"road: {ROAD_CHOICES} (default gravel = ISO 8608 class C at 40 km/h, or "
+                        f"the road --system stores; asphalt = class B at 60 km/h)")
     g.add_argument("--speed", type=positive_float, default=None, metavar="KMH",
-                   help="vehicle speed in km/h (default: the road's)")
-    g.add_argument("--duration", type=positive_float, default=60.0, metavar="S",
-                   help="simulated time in s (default 60)")
-    g.add_argument("--step", type=positive_float, default=DEFAULT_STEP, metavar="S",
-                   help=f"communication step in s (default {DEFAULT_STEP:g}: the coarsest that "
+                   help="vehicle speed in km/h (default: the road's, or the one --system stores)")
+    g.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                   help="simulated time in s (default 60, or the DefaultExperiment of --system)")
+    g.add_argument("--step", type=positive_float, default=None, metavar="S",
+                   help=f"communication step in s (default {DEFAULT_STEP:g}, or the one --system "
+                        f"stores: the coarsest that "
                         f"keeps every variant's deck and pelvis a_w,z within 1 %% on both "
                         f"roads); a step the chain's model shows cannot be stable is refused, "
                         f"and a run whose estimated coupling error exceeds 1 %% says so with a "
@@ -53,7 +54,9 @@ def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) ->
                    help="override a parameter, e.g. --set Occupant.patient_mass=90 (repeatable; "
                         "see `stretcher-fmi params`)")
     g.add_argument("--system", default=None, metavar="FILE.ssp",
-                   help="run a system from an SSP archive instead of the embedded default")
+                   help="run a system from an SSP archive instead of the embedded default, with "
+                        "the isolator, parameters, road, speed, duration and step it stores (a "
+                        "flag given beside it replaces the stored value and says so)")
 
 
 def add_isolator_fmu_argument(p) -> None:
@@ -136,8 +139,11 @@ def scenario_from_args(args, isolator: str | None = None) -> Scenario:
         chosen = "WireRope"
     if chosen is not None:
         chosen = check_variant(chosen)  # a variant in any case, or a user's FMU
-    return Scenario(isolator=chosen, road=args.road,
-                    speed_kmh=args.speed, duration=args.duration, step=args.step,
+    stored = bool(args.system)  # unset flags take the system's stored values
+    return Scenario(isolator=chosen, road=args.road or (None if stored else "gravel"),
+                    speed_kmh=args.speed,
+                    duration=args.duration or (None if stored else 60.0),
+                    step=args.step or (None if stored else DEFAULT_STEP),
                     algorithm=args.algorithm, overrides=parse_overrides(args.set),
                     system_file=args.system)
 

@@ -73,10 +73,11 @@ def sources_hash() -> str:
 
     import pythonfmu
 
-    from . import native_loader, units
+    from . import experiment, native_loader, units
     h = hashlib.sha256(pythonfmu.__version__.encode())
     h.update(json.dumps(native_loader.host_facts(), sort_keys=True).encode())
-    own = [Path(__file__), Path(units.__file__), Path(native_loader.__file__), native_loader.LOADER_SOURCE]
+    own = [Path(__file__), Path(units.__file__), Path(experiment.__file__),
+           Path(native_loader.__file__), native_loader.LOADER_SOURCE]
     for path in _physics_files() + sorted(FMU_SOURCES.glob("*/*")) + own:
         if path.is_file() and path.suffix in {".py", ".md", ".csv", ".c"}:
             h.update(path.name.encode())
@@ -440,6 +441,7 @@ def _complete_model_description(src: Path, dst: Path, component) -> None:
         children = list(root)
         pos = next((i for i, c in enumerate(children) if c.tag in ("LogCategories", "DefaultExperiment", "ModelVariables")), 0)
         root.insert(pos, unit_defs)
+    _set_default_experiment(root)
     structure = root.find("ModelStructure")
     for child in list(structure):
         structure.remove(child)
@@ -459,6 +461,19 @@ def _complete_model_description(src: Path, dst: Path, component) -> None:
         zout.writestr("modelDescription.xml", ET.tostring(root, encoding="unicode", xml_declaration=True))
         for info, data in entries:
             zout.writestr(info, data)
+
+
+def _set_default_experiment(root) -> None:
+    """The chain's default experiment (cosim/experiment.py) as the FMU's DefaultExperiment,
+    in the FMI 2.0 order: after UnitDefinitions/TypeDefinitions/LogCategories, before
+    VendorAnnotations/ModelVariables."""
+    from .experiment import DEFAULT_START, DEFAULT_STEP, DEFAULT_STOP
+    for old in root.findall("DefaultExperiment"):
+        root.remove(old)
+    children = list(root)
+    pos = next(i for i, c in enumerate(children) if c.tag in ("VendorAnnotations", "ModelVariables"))
+    root.insert(pos, ET.Element("DefaultExperiment", startTime=repr(DEFAULT_START),
+                                stopTime=repr(DEFAULT_STOP), stepSize=repr(DEFAULT_STEP)))
 
 
 def _with_native_loader(entries: list, model_identifier: str) -> list:

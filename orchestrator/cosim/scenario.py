@@ -17,27 +17,29 @@ from stretcher_fmi.errors import InputError
 
 from .components import check_parameter, physics_class
 from .contract import require_isolator_fmu, source_name, user_fmu, variant_label
+from .experiment import DEFAULT_STEP  # re-exported: the CLI's default
 from .faults import deferred_interrupt
 from .system import System, default_system, isolator_variant
 
-# the coarsest step keeping every variant's deck and pelvis a_w,z within 1 % on both roads
-# (SemiActive's switching skyhook binds: +0.22 % at 2 ms, +1.6 % at 4 ms; the linear variants
-# stay within 0.6 % up to 4 ms), every variant stable at twice it, recording at 500 Hz
-DEFAULT_STEP = 2e-3
 ROAD_CHOICES = "gravel, asphalt, flat, bump, pit, A..H or csv:PATH"
 
 
 @dataclass
 class Scenario:
+    """What to run. With `system_file`, a None isolator, road, speed, duration or step is
+    the one the system stores (its Isolator, its Road's .ssv, its DefaultExperiment and step);
+    `load_system` fills them in and says in one line where a given value replaces a stored
+    one."""
     isolator: str | None = "WireRope"   # None with system_file: the system's own
-    road: str = "gravel"
-    speed_kmh: float | None = None        # None: the road preset's speed
-    duration: float = 60.0
-    step: float = DEFAULT_STEP
+    road: str | None = "gravel"         # None with system_file: the Road's stored settings
+    speed_kmh: float | None = None        # None: the road preset's (or the system's) speed
+    duration: float | None = 60.0
+    step: float | None = DEFAULT_STEP
     algorithm: str = "gauss-seidel"
     overrides: dict = field(default_factory=dict)   # "Instance.param" -> value
     system_file: str | None = None
     record_interval: float | None = None   # None: every step
+    stored_road_label: str | None = None     # the stored road's name (road_label), once read
     vehicle: str = "Vehicle"
 
     def check(self) -> None:
@@ -51,11 +53,15 @@ class Scenario:
             interval shorter than the step.
         """
         for name, value in (("duration", self.duration), ("step", self.step)):
+            if value is None and self.system_file:
+                continue  # the system's own, checked when it is read
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name} must be a positive number of seconds, got {value}", names=(name,))
         if self.speed_kmh is not None and not (math.isfinite(self.speed_kmh) and 1 <= self.speed_kmh <= 250):
             raise InputError(f"speed_kmh must be in [1, 250] km/h, got {self.speed_kmh:g}",
                              names=("speed_kmh",))
+        if self.duration is None or self.step is None:
+            return
         if self.duration / self.step > 5e7:
             raise InputError(f"duration {self.duration:g} s at step {self.step:g} s is more "
                              f"than 5e7 steps", names=("duration", "step"))
@@ -129,8 +135,7 @@ def load_system(scenario: Scenario) -> System:
     if scenario.system_file:
         from .ssp_archive import load_ssp
         system = load_ssp(Path(scenario.system_file))
-        if scenario.duration is None:
-            scenario.duration = system.stop_time - system.start_time
+        _notes_once(adopt_stored_experiment(scenario, system))
     else:
         system = default_system(scenario.isolator, scenario.vehicle)
     if scenario.system_file and scenario.isolator and "Isolator" in system.elements \
@@ -139,6 +144,78 @@ def load_system(scenario: Scenario) -> System:
     if "Isolator" in system.elements:
         scenario.isolator = system.elements["Isolator"].source
     return system
+
+
+def adopt_stored_experiment(scenario: Scenario, system: System) -> list[str]:
+    """Fill the scenario's unset road, speed, duration and step from what the system stores
+    (the Road's .ssv, the DefaultExperiment, its step annotation) and check it again; return
+    one line per given value that replaces a stored one.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With a system_file; changed in place.
+    system : System
+        As read from that file.
+
+    Returns
+    -------
+    list of str
+    """
+    from stretcher_fmi.road import road_label
+    where = Path(scenario.system_file).name
+    notes = []
+    stored_duration = system.stop_time - system.start_time
+    if scenario.duration is None:
+        scenario.duration = stored_duration
+    elif not math.isclose(scenario.duration, stored_duration, rel_tol=1e-12):
+        notes.append(f"--duration {scenario.duration:g} replaces the {stored_duration:g} s that "
+                     f"{where} stores")
+    stored_step = system.step_size
+    if scenario.step is None:
+        scenario.step = stored_step or DEFAULT_STEP
+    elif stored_step is not None and not math.isclose(scenario.step, stored_step, rel_tol=1e-12):
+        notes.append(f"--step {scenario.step:g} replaces the {stored_step:g} s step that {where} stores")
+    road = system.elements.get("Road")
+    if road is not None and road.parameters:
+        stored = road.parameters
+        label = road_label(stored)
+        speed = stored.get("speed_kmh")
+        if scenario.road not in (None, STORED_ROAD):
+            given = road_parameters(scenario.road, None, scenario.duration)
+            if any(stored.get(k, v) != v for k, v in given.items()
+                   if k not in ("duration", "speed_kmh")):
+                at = f" at {speed:g} km/h" if speed is not None else ""
+                notes.append(f"--road {scenario.road} replaces the road that {where} stores "
+                             f"({label}{at})")
+        if scenario.speed_kmh is not None and speed is not None and \
+                not math.isclose(scenario.speed_kmh, speed, rel_tol=1e-12):
+            notes.append(f"--speed {scenario.speed_kmh:g} replaces the {speed:g} km/h that "
+                         f"{where} stores")
+        if scenario.road is None:
+            scenario.road = STORED_ROAD
+            scenario.stored_road_label = label
+    scenario.check()
+    return notes
+
+
+# the road a system stores, as Scenario.road: its Road keeps the .ssv's settings
+STORED_ROAD = "stored"
+
+
+def road_name(scenario: Scenario) -> str | None:
+    """The road's name for tables and summaries: as given, or what the system stores."""
+    if scenario.road == STORED_ROAD:
+        return scenario.stored_road_label or "the system's road"
+    return scenario.road
+
+
+def _notes_once(messages: list[str]) -> None:
+    """Print each note once per process, as `_warn_once` does the warnings."""
+    for msg in messages:
+        if msg not in _WARNED:
+            _WARNED.add(msg)
+            print(f"note: {msg}", file=sys.stderr)
 
 
 def _fmu_ports(path: Path) -> tuple[set, set]:
@@ -213,7 +290,13 @@ def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     """
     params = {name: dict(el.parameters) for name, el in system.elements.items()}
     _check_values(system, params, "the system's parameter set (.ssv)", typed=True)
-    if "Road" in params:
+    if "Road" in params and scenario.road == STORED_ROAD:  # the system's road, as stored
+        road = {"duration": float(scenario.duration)}
+        if scenario.speed_kmh is not None:
+            road["speed_kmh"] = float(scenario.speed_kmh)
+        _check_values(system, {"Road": road}, "speed_kmh and duration", names=("speed_kmh", "duration"))
+        params["Road"].update(road)
+    elif "Road" in params:
         road = road_parameters(scenario.road, scenario.speed_kmh, scenario.duration)
         _check_values(system, {"Road": road}, "road, speed_kmh and duration",
                       names=("road", "speed_kmh", "duration"))
@@ -835,7 +918,7 @@ def summarize(result: RunResult) -> dict:
     duration = float(t[-1] - t[0]) if len(t) else 0.0
     return {
         "isolator": variant_label(sc.isolator) if sc.isolator else sc.isolator,
-        "road": sc.road,
+        "road": road_name(sc),
         "speed_kmh": driven_speed(result.params if result.params is not None else prepare(sc)[1]),
         "duration_s": duration, "step_s": sc.step, "algorithm": sc.algorithm,
         "floor": floor, "deck": deck, "pelvis": pelvis, "head": head,

@@ -2,8 +2,11 @@
 sources, parameter bindings) and connections (with an optional linear factor).
 
 The default system is Road -> Vehicle <-> Isolator <-> Occupant with 4 mounts. The isolator
-applies force{i} to the deck; the floor receives the opposite, so Isolator.force{i}_a ->
-Vehicle.mount{i}_fa carries ssc:LinearTransformation factor = -1.
+applies force{i} to the deck; the Occupant and the Vehicle both take that force
+(Isolator.force{i}_a -> Occupant.force{i}_a and -> Vehicle.deck_force{i}_a) and the Vehicle
+applies its reaction to the floor itself: every connection is an identity, so an SSP master
+that ignores ssc:LinearTransformation (FMPy's does) runs the shipped system as we do. A
+factor in a user's .ssd is still honoured by our master.
 
 The shipped `default_system/stretcher.ssd` and its `.ssv` files are written by `write_default()`; a
 test keeps them equal to what the code generates.
@@ -18,11 +21,17 @@ from pathlib import Path
 from stretcher_fmi import ports
 from stretcher_fmi.errors import InputError
 
+from .experiment import DEFAULT_STEP, DEFAULT_STOP
+
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    # SSP 1.0 has no step size; the Open Simulation Platform's annotation carries it, and
+    # libcosim reads it (type "com.opensimulationplatform", osp:FixedStepAlgorithm)
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
+OSP_ANNOTATION = "com.opensimulationplatform"
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
@@ -87,7 +96,8 @@ class System:
     elements: dict[str, Element]
     connections: list[Connection]
     start_time: float = 0.0
-    stop_time: float = 60.0
+    stop_time: float = DEFAULT_STOP
+    step_size: float | None = DEFAULT_STEP   # None: the .ssd names none
 
     def copy(self) -> "System":
         """Returns
@@ -139,7 +149,8 @@ class System:
 def default_connections(vehicle: str = "Vehicle") -> list[Connection]:
     """The connections of the default chain: Road -> Vehicle wheels (for the Vehicle), the
     floor (Vehicle or Rig mount points) -> Isolator bases, Occupant deck points -> Isolator
-    tops, Isolator forces -> Occupant and, with factor −1 (the reaction), -> the floor.
+    tops, Isolator forces on the deck -> Occupant and -> the floor body (which applies their
+    reaction), all identities.
 
     Parameters
     ----------
@@ -158,7 +169,7 @@ def default_connections(vehicle: str = "Vehicle") -> list[Connection]:
                 conns.append(Connection("Occupant", f"top{i}_{q}{a}", "Isolator", f"top{i}_{q}{a}"))
         for a in ports.AXES:
             conns.append(Connection("Isolator", f"force{i}_{a}", "Occupant", f"force{i}_{a}"))
-            conns.append(Connection("Isolator", f"force{i}_{a}", vehicle, f"mount{i}_f{a}", -1.0))
+            conns.append(Connection("Isolator", f"force{i}_{a}", vehicle, f"deck_force{i}_{a}"))
     return conns
 
 
@@ -299,8 +310,13 @@ def write_ssd(system: System, path: Path, connector_types=None, ssv_dir: str = "
         for unit in sorted(units):
             u = ET.SubElement(units_el, _q("ssc", "Unit"), name=unit)
             ET.SubElement(u, _q("ssc", "BaseUnit"), units[unit])
-    ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(system.start_time),
-                  stopTime=repr(system.stop_time))
+    exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(system.start_time),
+                        stopTime=repr(system.stop_time))
+    if system.step_size is not None:
+        note = ET.SubElement(ET.SubElement(exp, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                             type=OSP_ANNOTATION)
+        ET.SubElement(ET.SubElement(note, _q("osp", "Algorithm")), _q("osp", "FixedStepAlgorithm"),
+                      baseStepSize=repr(float(system.step_size)))
     _write_xml(root, path)
 
 
@@ -448,7 +464,25 @@ def read_ssd(path: Path, ssv_root: Path | None = None) -> System:
         if not system.stop_time > system.start_time:
             raise InputError(f"DefaultExperiment stopTime {system.stop_time:g} is not after "
                              f"startTime {system.start_time:g}", source=str(path))
+    system.step_size = _step_size(exp, path)
     return system
+
+
+def _step_size(exp, path) -> float | None:
+    """The base step of the OSP annotation of the DefaultExperiment; None if there is none."""
+    if exp is None:
+        return None
+    for note in exp.iter(_q("ssc", "Annotation")):
+        if note.get("type") != OSP_ANNOTATION:
+            continue
+        algo = note.find(f"{_q('osp', 'Algorithm')}/{_q('osp', 'FixedStepAlgorithm')}")
+        if algo is not None and algo.get("baseStepSize") is not None:
+            step = _number(algo.get("baseStepSize"), "DefaultExperiment baseStepSize", path)
+            if not step > 0:
+                raise InputError(f"DefaultExperiment baseStepSize {step:g} is not positive",
+                                 source=str(path))
+            return step
+    return None
 
 
 def _number(text, what: str, path) -> float:

@@ -132,8 +132,8 @@ class LinearChain:
             if inst == "Vehicle":
                 r = cs._Wv[veh.index(name)]
                 c[:nv], d[:] = r[:nv], r[nv:nv + 8]
-                by_part[label] = (c[:n].copy(), d.copy(), -r[nv + 8:nv + 8 + m])
-                c -= r[nv + 8:nv + 8 + m] @ Fs  # the floor gets −f
+                by_part[label] = (c[:n].copy(), d.copy(), r[nv + 8:nv + 8 + m].copy())
+                c += r[nv + 8:nv + 8 + m] @ Fs
             elif inst == "Occupant":
                 r = cs._Wo[occ.index(name)]
                 c[nv:n] = r[:no]

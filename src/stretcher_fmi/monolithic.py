@@ -9,14 +9,14 @@ same parameters, and the coupling is that of ``orchestrator.cosim.system.default
     Vehicle.mount{i}_{q}{a} -> Isolator.base{i}_{q}{a}      (q = "" | "v", a = x, y, z)
     Occupant.top{i}_{q}{a}  -> Isolator.top{i}_{q}{a}
     Isolator.force{i}_{a}   -> Occupant.force{i}_{a}
-    Isolator.force{i}_{a}   -> Vehicle.mount{i}_f{a}        (factor −1: the floor's reaction)
+    Isolator.force{i}_{a}   -> Vehicle.deck_force{i}_{a}    (the Vehicle applies the reaction)
 
 The coupled state is [Vehicle x, Occupant x, Isolator x]. At time t the right-hand side
 evaluates, in this order (the only algebraic path runs through the isolator):
 1. road outputs (a function of t);
 2. vehicle and occupant mount motion (positions and velocities depend on states only);
 3. isolator forces from that motion (``output_map``, direct feedthrough);
-4. each component's ``derivatives`` with its inputs (the vehicle gets −force).
+4. each component's ``derivatives`` with its inputs (the same forces to both bodies).
 The co-simulation approximates exactly this with inputs held or extrapolated over a step;
 here the forces are exact at every stage of the integrator.
 
@@ -100,7 +100,7 @@ class CoupledSystem:
         veh_in = Vehicle.input_names()
         assert [occ_in.index(f) for f in forces] == list(range(len(forces)))
         self._veh_road = [veh_in.index(n) for n in ports.road_outputs()]
-        self._veh_force = [veh_in.index(n) for n in ports.mount_forces(style="vehicle")]
+        self._veh_force = [veh_in.index(n) for n in ports.mount_forces("deck_force")]
         assert self._veh_road == list(range(8)) and self._veh_force == list(range(8, 8 + 3 * N))
         self.n_in_iso = len(iso_in)
         self.nv = len(Vehicle.STATES)
@@ -135,7 +135,7 @@ class CoupledSystem:
         f = [self.isolator.output_map(t0, xi, ui)[k] for k in self._force_idx]
         self.isolator.initialize(t0, ui)
         self.occupant.initialize(t0, list(f))
-        self.vehicle.initialize(t0, road + [-v for v in f])
+        self.vehicle.initialize(t0, road + list(f))
         self.x0 = np.array([*self.vehicle.x, *self.occupant.x, *self.isolator.x], float)
         self._setup_fast()
 
@@ -163,7 +163,7 @@ class CoupledSystem:
         # d/dt [x_v; x_o] = W·[x_v; x_o; road; f; 1], f = isolator forces on the deck
         W = np.zeros((nv + no, nv + no + 8 + m + 1))
         W[:nv, :nv], W[:nv, nv + no:nv + no + 8] = Av, Bv[:, :8]
-        W[:nv, nv + no + 8:-1], W[:nv, -1] = -Bv[:, 8:], bv  # the floor gets −f
+        W[:nv, nv + no + 8:-1], W[:nv, -1] = Bv[:, 8:], bv
         W[nv:, nv:nv + no], W[nv:, nv + no + 8:-1], W[nv:, -1] = Ao, Bo, bo
         self._W = W
         self._Wv, self._Wo = Wv, Wo
@@ -229,7 +229,7 @@ class CoupledSystem:
         ui = self._isolator_inputs(yv, yo)
         yi = self.isolator.output_map(t, xi, ui)
         f = [yi[k] for k in self._force_idx]
-        dv = self.vehicle.derivatives(t, xv, road + [-v for v in f])
+        dv = self.vehicle.derivatives(t, xv, road + list(f))
         do = self.occupant.derivatives(t, xo, f)
         di = self.isolator.derivatives(t, xi, ui) if self.ni else []
         return [*dv, *do, *di]
@@ -290,7 +290,7 @@ class CoupledSystem:
         yi = self.isolator.output_map(t, xi, ui)
         f = [yi[k] for k in self._force_idx]
         return {"Road": road,
-                "Vehicle": self.vehicle.output_map(t, xv, road + [-v for v in f]),
+                "Vehicle": self.vehicle.output_map(t, xv, road + list(f)),
                 "Occupant": self.occupant.output_map(t, xo, f),
                 "Isolator": yi}
 
@@ -324,7 +324,7 @@ class CoupledSystem:
                         in zip(t, X[:, n:].tolist(), UI.tolist())])
         F = iso[:, self._force_idx]
         one = np.ones((len(t), 1))
-        yv = np.hstack([X[:, :self.nv], road, -F, one]) @ self._Wv.T
+        yv = np.hstack([X[:, :self.nv], road, F, one]) @ self._Wv.T
         yo = np.hstack([X[:, self.nv:n], F, one]) @ self._Wo.T
         return np.hstack([road, yv, iso, yo])
 

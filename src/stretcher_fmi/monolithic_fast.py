@@ -223,6 +223,6 @@ def output_table(sys_, X, YI, R):
     nv, n = sys_.nv, sys_.nv + sys_.no
     F = YI[:, sys_._force_idx]
     one = np.ones((len(X), 1))
-    yv = np.hstack([X[:, :nv], R, -F, one]) @ sys_._Wv.T
+    yv = np.hstack([X[:, :nv], R, F, one]) @ sys_._Wv.T
     yo = np.hstack([X[:, nv:n], F, one]) @ sys_._Wo.T
     return np.hstack([R, yv, YI, yo])

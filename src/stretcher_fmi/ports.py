@@ -47,24 +47,23 @@ def mount_motion(prefix: str, n: int = N_MOUNTS, accel: bool = False) -> list[st
     return names
 
 
-def mount_forces(prefix: str = "force", n: int = N_MOUNTS, style: str = "isolator") -> list[str]:
-    """Force signal names per mount: isolator style force1_x..; vehicle style mount1_fx..
+def mount_forces(prefix: str = "force", n: int = N_MOUNTS) -> list[str]:
+    """Force signal names per mount: ``force1_x .. force{n}_z`` (the isolator's outputs and
+    the Occupant's inputs), ``deck_force1_x ..`` with prefix "deck_force" (the Vehicle's and
+    the Rig's inputs: the same force on the deck, whose reaction the floor applies itself,
+    so every connection of the chain is an identity).
 
     Parameters
     ----------
     prefix : str, optional
-        Name stem of the isolator style (default ``force``).
+        Name stem (default ``force``).
     n : int, optional
         Number of mounts (default N_MOUNTS).
-    style : {"isolator", "vehicle"}, optional
-        Naming style (default "isolator").
 
     Returns
     -------
     list of str
     """
-    if style == "vehicle":
-        return [f"mount{i}_f{a}" for i in range(1, n + 1) for a in AXES]
     return [f"{prefix}{i}_{a}" for i in range(1, n + 1) for a in AXES]
 
 

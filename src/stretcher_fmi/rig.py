@@ -46,7 +46,7 @@ from .layout import DEFAULT_MOUNTS
 
 N = ports.N_MOUNTS
 _MOTION = ports.mount_motion("mount", accel=True)
-_FORCES = ports.mount_forces(style="vehicle")
+_FORCES = ports.mount_forces("deck_force")
 _TWO_PI = 2.0 * math.pi
 _SAMPLES_PER_PERIOD = 32
 
@@ -175,7 +175,7 @@ class Rig(Component):
         *(Param(f"mount{i}_{c}", v, "m", -3.0, 3.0, "mount layout (no effect on a rigid table)")
           for i, dxy in enumerate(DEFAULT_MOUNTS, start=1) for c, v in zip(("dx", "dy"), dxy)),
     )
-    INPUTS = tuple(Port(n, "N", "force of isolator on the table (ignored)") for n in _FORCES)
+    INPUTS = tuple(Port(n, "N", "force of isolator i on the deck (ignored: the table is rigid)") for n in _FORCES)
     OUTPUTS = tuple(Port(n, {"v": "m/s", "a": "m/s2"}.get(n.split("_")[1][0], "m"),
                          "table motion at the mount") for n in _MOTION) + (
         Port("floor_az", "m/s2", "table vertical acceleration"),)

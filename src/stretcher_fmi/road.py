@@ -335,6 +335,32 @@ def road_preset(name: str) -> dict:
     return dict(_PRESETS[key])
 
 
+def road_label(params: dict) -> str:
+    """The name of the road a parameter set describes, as `--road` spells it: the first
+    preset whose settings (other than the speed) it has ('gravel', 'asphalt', 'bump', ...,
+    a class letter), else 'csv' for a replayed record, else 'ISO 8608 class X' / the kind.
+
+    Parameters
+    ----------
+    params : dict
+        Road parameters (missing ones at their defaults).
+
+    Returns
+    -------
+    str
+    """
+    p = {s.name: s.default for s in Road.parameter_specs()}
+    p.update(params)
+    if p["road_type"] == CSV:
+        return "csv"
+    for name, preset in _PRESETS.items():
+        if all(p.get(k) == v for k, v in preset.items() if k != "speed_kmh"):
+            return name if len(name) > 1 else f"ISO 8608 class {name.upper()}"
+    if p["road_type"] == RANDOM:
+        return f"ISO 8608 class {CLASS_LETTERS[int(p['road_class']) - 1]}"
+    return {BUMP: "bump", PIT: "pit", FLAT: "flat"}.get(p["road_type"], "road")
+
+
 def full_profile_time(params: dict) -> float:
     """Seconds from the start until every wheel runs on the full profile: a random road
     fades in over `fade_in` under the front wheels and the rear wheels start the same ramp

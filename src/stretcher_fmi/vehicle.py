@@ -18,7 +18,9 @@ Equations (positions from static equilibrium, so gravity and static preloads can
     body          m_s z̈ = ΣF_j + ΣΔFz_i
                   Ixx φ̈ = Σ y_j F_j + Σ (ry_i ΔFz_i − rz ΔFy_i)
                   Iyy θ̈ = −Σ x_j F_j + Σ (rz ΔFx_i − rx_i ΔFz_i)
-with ΔF_i the isolator force on the floor at mount i minus its value at initialisation: the
+with ΔF_i the force on the floor at mount i minus its value at initialisation: the reaction
+−deck_force{i} of the isolator's force on the deck, which is the Vehicle's input (the same
+signal the Occupant takes, so the connection is an identity in any SSP master). The
 reference configuration is the equilibrium under the forces present at initialisation (the
 stretcher's weight is already carried). Mount points are at (stretcher_x + mount{i}_dx,
 stretcher_y + mount{i}_dy, floor_z) from the CG. Horizontal mount forces act on the body
@@ -58,7 +60,7 @@ from .layout import DEFAULT_MOUNTS, LinearSteppingMixin, mount_layout_params, pr
 
 N = ports.N_MOUNTS
 _ROAD = ports.road_outputs()
-_FORCES = ports.mount_forces(style="vehicle")
+_FORCES = ports.mount_forces("deck_force")
 _MOTION = ports.mount_motion("mount", accel=True)
 _BODY = ["body_z", "body_roll", "body_pitch", "body_vz", "body_az"]
 
@@ -119,7 +121,7 @@ class Vehicle(LinearSteppingMixin, Component):
     ])
     INPUTS = tuple(Port(n, _unit(n), "road elevation (rate) under the wheel, or prescribed "
                         "axle motion in excitation_mode 1") for n in _ROAD) + tuple(
-        Port(n, "N", "force of isolator on the floor") for n in _FORCES)
+        Port(n, "N", "force of isolator i on the deck (the floor takes its reaction)") for n in _FORCES)
     OUTPUTS = tuple(Port(n, _unit(n), "floor motion at the mount") for n in _MOTION) + (
         Port("floor_az", "m/s2", "floor vertical acceleration under the stretcher centre"),
     ) + tuple(Port(n, _unit(n), "body CG state") for n in _BODY)
@@ -135,7 +137,7 @@ class Vehicle(LinearSteppingMixin, Component):
     FEEDTHROUGH = {
         **{n: tuple(_ROAD + _FORCES) for n in _MOTION if n.split("_")[1][0] == "a"},
         "floor_az": tuple(_ROAD + _FORCES),
-        "body_az": tuple(_ROAD + [f for f in _FORCES if f.endswith("fz")]),
+        "body_az": tuple(_ROAD + [f for f in _FORCES if f.endswith("_z")]),
     }
 
     # ---- setup ----------------------------------------------------------------------
@@ -161,12 +163,13 @@ class Vehicle(LinearSteppingMixin, Component):
         self._rz = p["floor_z"]
         self._rxy = tuple(zip(self._rx, self._ry))
         self._stretcher = (p["stretcher_x"], p["stretcher_y"])
-        # generalised-force coefficients of the 12 mount force components (r × F)
+        # generalised-force coefficients of the 12 deck force components: the floor takes
+        # their reaction −F, so r × (−F)
         rz = self._rz
         self._qcoef = (
-            tuple(c for i in range(N) for c in (0.0, 0.0, 1.0)),
-            tuple(c for i in range(N) for c in (0.0, -rz, self._ry[i])),
-            tuple(c for i in range(N) for c in (rz, 0.0, -self._rx[i])))
+            tuple(c for i in range(N) for c in (0.0, 0.0, -1.0)),
+            tuple(c for i in range(N) for c in (0.0, rz, -self._ry[i])),
+            tuple(c for i in range(N) for c in (-rz, 0.0, self._rx[i])))
         self._set_reference(getattr(self, "_u_ref", [0.0] * len(_FORCES)))
 
     # ---- model ----------------------------------------------------------------------
@@ -285,13 +288,14 @@ class Vehicle(LinearSteppingMixin, Component):
         self._set_reference(state["u_ref"])
 
     def input_start_values(self) -> list[float]:
-        """Flat road, and the default stretcher's weight on the floor at each mount (the
-        isolator's force on the floor, −static_load): a master that sets the mount forces
+        """Flat road, and the default stretcher's weight carried at each mount (the
+        isolator's force on the deck, +static_load): a master that sets the mount forces
         only from the first step then gives no step load with the default stretcher.
 
         Parameters and returns as ``Component.input_start_values``.
         """
-        return [-STATIC_LOAD if name.endswith("_fz") else 0.0 for name in self.input_names()]
+        return [STATIC_LOAD if name.startswith("deck_force") and name.endswith("_z") else 0.0
+                for name in self.input_names()]
 
     def initialize(self, t0, u):
         """Take the mount forces at t0 as the static reference; start in equilibrium.
