@@ -258,7 +258,7 @@ def run_monolithic(duration, method):
 
 # ---- libcosim -------------------------------------------------------------------------------
 def export_ssp(duration, folder):
-    from orchestrator.cli.cmd_export import export
+    from orchestrator.cosim.ssp_export import export
     return export(scenario(duration), Path(folder) / "bench.ssp")
 
 

@@ -8,7 +8,7 @@ numpy. Reads one JSON job on stdin, prints one JSON result line.
 - ``{"kind": "ssp", "ssp": path, "stop": s, "step": s, "out": file.npy}``:
   ``fmpy.ssp.simulation.simulate_ssp`` on the archive, with the parameter values of its
   ParameterBindings (fmpy 0.3 reads them but applies only the ``parameter_set`` it is
-  given); time and Occupant.deck_az saved to ``out``.
+  given); time, Occupant.deck_az and Vehicle.floor_az saved to ``out``.
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ def ssp(job):
                                                            type=p.type, value=typed[p.type](p.value)))
     r = simulate_ssp(job["ssp"], stop_time=job["stop"], step_size=job["step"],
                      parameter_set=values)
-    np.save(job["out"], np.column_stack([r["time"], r["Occupant.deck_az"]]))
+    np.save(job["out"], np.column_stack([r["time"], r["Occupant.deck_az"], r["Vehicle.floor_az"]]))
     return {"rows": len(r)}
 
 

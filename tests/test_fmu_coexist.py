@@ -133,15 +133,12 @@ def test_two_builds_of_different_sources_each_run_their_own(fmu_paths, plain_pyt
     assert slave_module(a) != slave_module(b)  # another source version, another name
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "fmpy 0.3.32 simulate_ssp does not apply ssc:LinearTransformation (it looks for "
-    "ssd:LinearTransformation and its loop copies values unscaled), so the floor gets the deck "
-    "force with the wrong sign: deck a_w,z 1.13 vs 0.843 m/s²; with the factor applied, the "
-    "remaining +0.6 % is its first step with every input at 0 N (fmus/README.md)"))
 def test_fmpy_ssp_master_runs_the_exported_system(plain_python, tmp_path):
-    """fmpy.ssp.simulation.simulate_ssp (Jacobi; no exchange in initialisation mode: every
-    connector starts at 0) on the exported .ssp: deck a_w,z within 1 % of
-    `stretcher-fmi run --algorithm jacobi` over the same 10 s at the same step."""
+    """fmpy.ssp.simulation.simulate_ssp (Jacobi; it applies no ssc:LinearTransformation and
+    exchanges nothing in initialisation mode: every connector starts at 0) on the exported
+    .ssp, whose connections are all identities: deck and floor a_w,z within 1 % of
+    `stretcher-fmi run --algorithm jacobi` over the same 10 s at the same step (what is left
+    is fmpy's first step with every force input at 0 N, fmus/README.md)."""
     from stretcher_fmi.comfort.evaluate import weighted_rms
     duration, step = 10.0, 0.001
     ssp = tmp_path / "system.ssp"
@@ -150,13 +147,16 @@ def test_fmpy_ssp_master_runs_the_exported_system(plain_python, tmp_path):
     proc = run_cli("run", "--duration", str(duration), "--step", str(step), "--algorithm", "jacobi",
                    "--json", "--no-plots", "--out", str(tmp_path / "run"))
     assert proc.returncode == 0, proc.stderr
-    ours = json.loads(proc.stdout)["deck"]["aw_z"]
+    summary = json.loads(proc.stdout)
+    ours = {"deck": summary["deck"]["aw_z"], "floor": summary["floor"]["aw_z"]}
     as_user(plain_python, {"kind": "ssp", "ssp": str(ssp), "stop": duration, "step": step,
                            "out": str(tmp_path / "fmpy.npy")}, tmp_path)
-    t, deck_az = np.load(tmp_path / "fmpy.npy").T
+    t, deck_az, floor_az = np.load(tmp_path / "fmpy.npy").T
     assert len(t) == round(duration / step) + 1
-    theirs = float(weighted_rms(deck_az, 1.0 / step, "Wk"))
-    assert abs(theirs - ours) <= 0.01 * ours, f"fmpy simulate_ssp deck a_w,z {theirs:.4f} vs ours {ours:.4f} m/s²"
+    for where, signal in (("deck", deck_az), ("floor", floor_az)):
+        theirs = float(weighted_rms(signal, 1.0 / step, "Wk"))
+        assert abs(theirs - ours[where]) <= 0.01 * ours[where], \
+            f"fmpy simulate_ssp {where} a_w,z {theirs:.4f} vs ours {ours[where]:.4f} m/s²"
 
 
 def test_bundled_imports_are_renamed_or_refused(tmp_path):

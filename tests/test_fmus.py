@@ -55,8 +55,8 @@ def _amplitude(port: str) -> tuple[float, float]:
         return {"x": 0.003, "y": 0.003, "z": 0.006}[axis], 0.0
     if port.startswith("wheel"):
         return 0.01, 0.0
-    if port.startswith("mount"):   # vehicle style: force of the isolator on the floor
-        return (60.0, -STATIC_LOAD) if port.endswith("fz") else (30.0, 0.0)
+    if port.startswith("deck_force"):  # vehicle: force of the isolator on the deck
+        return (60.0, STATIC_LOAD) if port.endswith("_z") else (30.0, 0.0)
     if port.startswith("force"):   # occupant: force of the isolator on the deck
         return (40.0, STATIC_LOAD) if port.endswith("_z") else (15.0, 0.0)
     raise AssertionError(f"no test signal for input {port}")

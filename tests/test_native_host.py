@@ -142,7 +142,7 @@ def test_check_host_says_yes_here_and_why_not_for_a_python_only_fmu(fmu_paths, t
 
 @pytest.mark.slow
 def test_ecos_command_line_tool_runs_the_ssp_in_a_clean_environment(tmp_path, fmu_paths):
-    from orchestrator.cli.cmd_export import export
+    from orchestrator.cosim.ssp_export import export
     from orchestrator.cosim.interop import load_ecospy
     from orchestrator.cosim.scenario import Scenario
     ecospy = load_ecospy()  # test extra (with tbb): a missing one fails, never skips
@@ -191,7 +191,7 @@ def test_each_fmu_alone_with_its_default_inputs_is_at_rest(fmu_paths):
     assert starts["force1_z"] == pytest.approx(STATIC_LOAD) and starts["force1_x"] == 0.0
     starts = {v.name: float(v.start) for v in read_model_description(str(fmu_paths["Vehicle"])).modelVariables
               if v.causality == "input"}
-    assert starts["mount3_fz"] == pytest.approx(-STATIC_LOAD) and starts["wheel_fl_z"] == 0.0
+    assert starts["deck_force3_z"] == pytest.approx(STATIC_LOAD) and starts["wheel_fl_z"] == 0.0
 
 
 @pytest.mark.slow

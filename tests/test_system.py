@@ -118,7 +118,7 @@ def test_bad_ssv_and_ssd_files(tmp_path):
 
 @pytest.mark.slow
 def test_exported_ssp_archive(tmp_path, fmu_paths):
-    from orchestrator.cli.cmd_export import export
+    from orchestrator.cosim.ssp_export import export
     out = export(Scenario(isolator="TwoStage", duration=2.0), tmp_path / "sys.ssp")
     with zipfile.ZipFile(out) as zf:
         names = set(zf.namelist())

@@ -119,7 +119,7 @@ def test_master_reuses_fmus_across_runs_after_reset(fmu_paths):
 @pytest.mark.parametrize("master, rel", [("libcosim", 0.01), ("ecos", 0.005)])
 def test_another_master_runs_the_exported_ssp_like_our_jacobi(tmp_path, fmu_paths, master, rel):
     # libcosimpy and ecospy (+ tbb) are in the test extra: a missing one fails, never skips
-    from orchestrator.cli.cmd_export import export
+    from orchestrator.cosim.ssp_export import export
     from orchestrator.cosim.interop import run_ecos, run_libcosim
     from stretcher_fmi.comfort.evaluate import weighted_rms
     duration, step = 6.0, 1e-3

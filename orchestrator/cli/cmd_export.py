@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..cosim.ssp_export import export
 from .common import add_scenario_arguments, scenario_from_args
 
 
@@ -13,57 +14,6 @@ def register(sub) -> None:
     p.add_argument("output", type=Path, metavar="OUT.ssp")
     add_scenario_arguments(p)
     p.set_defaults(func=main)
-
-
-def export(scenario, output: Path) -> Path:
-    """Write the scenario's system as an .ssp: every FMU, and per component an .ssv with
-    every parameter it has (declared defaults, .ssv values, road preset, derived static
-    loads, overrides), so another master runs exactly what `run` would."""
-    from ..cosim.fmu_build import ensure_fmus
-    from ..cosim.master import model_description
-    from ..cosim.scenario import check_components, load_system, parameters_for, user_fmu_paths
-    from ..cosim.ssp_archive import check_target, write_ssp
-    check_target(output)  # an unusable OUT.ssp is found before the FMUs are built
-    system = load_system(scenario)
-    params = parameters_for(system, scenario)
-    check_components(system, params)  # never export a system the run would refuse
-    system.stop_time = system.start_time + scenario.duration
-    system.step_size = scenario.step
-    paths = user_fmu_paths(scenario)
-    ours = sorted({el.source for el in system.elements.values()} - set(paths))
-    paths.update(ensure_fmus(names=ours) if ours else {})
-    for name, el in system.elements.items():
-        params[name] = {**_all_parameters(model_description(paths[el.source])), **params[name]}
-
-    def connectors(source):
-        md = model_description(paths[source])
-        bases = {u.name: _base_unit_attributes(u.baseUnit) for u in md.unitDefinitions}
-        return [(v.name, v.causality, v.unit or "", bases.get(v.unit)) for v in md.modelVariables
-                if v.causality in ("input", "output") and v.type == "Real"]
-    return write_ssp(system, params, paths, output, connectors)
-
-
-def _base_unit_attributes(base) -> dict | None:
-    """An FMU's BaseUnit (fmpy) as ssc:BaseUnit attributes; None if the FMU gives none."""
-    if base is None:
-        return None
-    attrs = {k: str(getattr(base, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-             if getattr(base, k, 0)}
-    for k, neutral in (("factor", 1.0), ("offset", 0.0)):
-        if getattr(base, k, neutral) != neutral:
-            attrs[k] = repr(float(getattr(base, k)))
-    return attrs
-
-
-def _all_parameters(md) -> dict:
-    """Every parameter of an FMU with its start value, typed as the .ssv writes it."""
-    kinds = {"Real": float, "Integer": int, "Boolean": lambda s: str(s).lower() in ("true", "1"),
-             "String": str, "Enumeration": int}
-    out = {}
-    for v in md.modelVariables:
-        if v.causality == "parameter" and v.start is not None and v.type in kinds:
-            out[v.name] = kinds[v.type](v.start)
-    return out
 
 
 def main(args) -> int:

@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "orchestrator.cli.cmd_params",
     "orchestrator.cli.cmd_build",
     "orchestrator.cli.cmd_export",
+    "orchestrator.cli.cmd_cross_check",
     "orchestrator.cli.cmd_rig",
     "orchestrator.cli.cmd_shock",
     "orchestrator.cli.cmd_optimize",

@@ -1,8 +1,15 @@
-"""Run an exported SSP in libcosim (libcosimpy), an independent FMI master, for comparison.
+"""Run an exported SSP in another tool's FMI master, for `stretcher-fmi cross-check`:
+libcosim (libcosimpy), ecos (ecospy) and FMPy's own SSP master (fmpy.ssp.simulate_ssp).
 
-libcosim steps all slaves from the previous step's outputs (Jacobi-like), so the isolator
-force reaches the bodies one step later than in our Gauss-Seidel order; compare it with our
-`--algorithm jacobi` at the same step.
+All three step every FMU from the previous step's outputs (Jacobi-like), so the isolator
+force reaches the bodies one step later than in our Gauss-Seidel order; compare them with our
+`--algorithm jacobi` at the same step. FMPy's master also applies no ssc:LinearTransformation
+and exchanges nothing in initialisation mode (every connector starts at 0): the shipped
+system's connections are identities, so only that first step differs.
+
+`run_in_child` runs one of them in a fresh interpreter (``python -m
+orchestrator.cosim.interop``), so a master that crashes or hangs costs one row, not the
+command.
 """
 from __future__ import annotations
 
@@ -10,7 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from stretcher_fmi.errors import MissingModuleError, SimulationError
+from stretcher_fmi.errors import InputError, MissingModuleError, SimulationError
+
+# master name -> (module to import, package to install)
+MASTERS = {"libcosim": ("libcosimpy", "libcosimpy"), "ecos": ("ecospy", "ecospy tbb"),
+           "fmpy": ("fmpy.ssp.simulation", "fmpy")}
 
 
 def run_libcosim(ssp_path: Path, step: float, duration: float, signals: list[str]) -> dict[str, np.ndarray]:
@@ -81,9 +92,13 @@ def run_ecos(ssp_path: Path, step: float, duration: float, signals: list[str]) -
     -------
     dict of str to numpy.ndarray
     """
+    from .system import PARAMETER_SET
     sim = load_ecospy().EcosSimulation(step_size=step, ssp_path=str(ssp_path))
     try:
-        sim.init()
+        # ecos applies a system's parameters only by the set's name (every .ssv we write
+        # names the same set); an archive without that set runs on the FMUs' start values
+        if not sim.init(parameter_set=PARAMETER_SET) and not sim.init():
+            raise SimulationError("ecos could not initialise the system", call="ecos init")
         ids = [label.replace(".", "::", 1) for label in signals]
         rows = [[sim.get_real(i) for i in ids]]
         for _ in range(int(round(duration / step))):
@@ -118,3 +133,132 @@ def load_ecospy():
     except (ImportError, OSError) as exc:
         raise SimulationError(f"ecospy is not usable ({exc}); pip install ecospy tbb", call="ecos") from None
     return ecospy
+
+
+def run_fmpy(ssp_path: Path, step: float, duration: float, signals: list[str]) -> dict[str, np.ndarray]:
+    """Simulate the .ssp with FMPy's SSP master (fmpy.ssp.simulation.simulate_ssp), setting
+    the values of its parameter bindings: fmpy reads the .ssv files but applies only the
+    ``parameter_set`` it is given. Values are typed as the .ssv declares them (fmpy keeps
+    their text, and would take the Boolean "false" as true); strings are left at the FMU's
+    start values (simulate_ssp cannot set them).
+
+    Parameters and returns as ``run_libcosim``.
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
+    typed = {"Real": float, "Integer": int, "Boolean": lambda text: float(text == "true")}
+    values = ParameterSet(name="bindings")
+    for component in read_ssd(str(ssp_path)).system.elements:
+        for binding in component.parameterBindings:
+            for parameter_set in binding.parameterValues:
+                for p in parameter_set.parameters:
+                    if p.type in typed:
+                        values.parameters.append(Parameter(name=f"{component.name}.{p.name}",
+                                                           type=p.type, value=typed[p.type](p.value)))
+    r = simulate_ssp(str(ssp_path), stop_time=duration, step_size=step, parameter_set=values)
+    out = {"time": np.asarray(r["time"], float)}
+    out.update({label: np.asarray(r[label], float) for label in signals})
+    return out
+
+
+RUNNERS = {"libcosim": run_libcosim, "ecos": run_ecos, "fmpy": run_fmpy}
+
+
+def check_masters(names) -> list[str]:
+    """The masters asked for, each importable here; else a one-line InputError naming what
+    to install.
+
+    Parameters
+    ----------
+    names : iterable of str
+        Master names (MASTERS).
+
+    Returns
+    -------
+    list of str
+    """
+    import importlib.util
+    out = []
+    for name in names:
+        name = name.strip().lower()
+        if name not in MASTERS:
+            raise InputError(f"unknown master '{name}' (known: {', '.join(MASTERS)})")
+        module, package = MASTERS[name]
+        if importlib.util.find_spec(module.split(".")[0]) is None:
+            raise InputError(f"the {name} master needs {module.split('.')[0]}, which is not "
+                             f"installed here: pip install {package}")
+        if name not in out:
+            out.append(name)
+    return out
+
+
+def master_version(name: str) -> str:
+    """The installed version of a master's package ('' if unknown)."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version(MASTERS[name][0].split(".")[0])
+    except PackageNotFoundError:
+        return ""
+
+
+def run_in_child(name: str, ssp_path: Path, step: float, duration: float, signals: list[str],
+                 timeout: float) -> dict[str, np.ndarray]:
+    """One master on the .ssp in a fresh interpreter; its samples, or a SimulationError
+    naming the master and what went wrong (its last line of stderr, a signal, the time-out).
+
+    Parameters
+    ----------
+    name : str
+        A key of MASTERS.
+    ssp_path : Path
+    step, duration : float
+        Communication step and simulated time (s).
+    signals : list of str
+    timeout : float
+        Seconds before the child is killed.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+    """
+    import json
+    import signal
+    import subprocess
+    import sys
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="sfmi_xcheck_") as tmp:
+        out = Path(tmp) / "samples.npz"
+        job = {"master": name, "ssp": str(Path(ssp_path).resolve()), "step": step,
+               "duration": duration, "signals": signals, "out": str(out)}
+        try:
+            proc = subprocess.run([sys.executable, "-m", "orchestrator.cosim.interop", json.dumps(job)],
+                                  capture_output=True, text=True, timeout=timeout, cwd=tmp)
+        except subprocess.TimeoutExpired:
+            raise SimulationError(f"{name} did not finish within {timeout:g} s", call=name) from None
+        if proc.returncode != 0 or not out.exists():
+            if proc.returncode < 0:
+                why = f"killed by {signal.Signals(-proc.returncode).name}"
+            else:
+                lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+                why = lines[-1].strip() if lines else f"exit code {proc.returncode}"
+            raise SimulationError(f"{name} failed: {why}", call=name)
+        with np.load(out) as data:
+            return {k: data[k] for k in data.files}
+
+
+def _child_main(argv) -> int:
+    import json
+    job = json.loads(argv[0])
+    got = RUNNERS[job["master"]](Path(job["ssp"]), job["step"], job["duration"], job["signals"])
+    np.savez(job["out"], **got)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    sys.stdout.flush()
+    code = _child_main(sys.argv[1:])
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os_exit = __import__("os")._exit  # pythonfmu's native library may crash at finalisation
+    os_exit(code)

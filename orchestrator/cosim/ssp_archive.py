@@ -10,7 +10,7 @@ from pathlib import Path
 
 from stretcher_fmi.errors import InputError
 
-from .system import System, read_ssd, write_ssd, write_ssv
+from .system import PARAMETER_SET, System, read_ssd, write_ssd, write_ssv
 
 _LOADED: dict[str, tuple] = {}
 # what reading a damaged zip raises (an unknown compression method included)
@@ -160,7 +160,7 @@ def write_ssp(system: System, parameters: dict[str, dict], fmu_paths: dict[str, 
         (tmp / "resources").mkdir()
         write_ssd(system, tmp / "SystemStructure.ssd", connector_types)
         for name, el in system.elements.items():
-            write_ssv(name, parameters.get(name, {}), tmp / "resources" / f"{name}.ssv")
+            write_ssv(PARAMETER_SET, parameters.get(name, {}), tmp / "resources" / f"{name}.ssv")
         partial = out.with_name(f".{out.name}.{os.getpid()}.partial")
         try:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:

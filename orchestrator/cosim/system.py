@@ -32,6 +32,9 @@ NS = {
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
 OSP_ANNOTATION = "com.opensimulationplatform"
+# every component's .ssv names the same parameter set: a master that applies parameters by
+# set (ecos: init(parameter_set=...)) then applies all of them at once, as ecos and vico name it
+PARAMETER_SET = "initialValues"
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
@@ -540,7 +543,7 @@ def write_default(directory: Path = SYSTEM_DIR) -> None:
     system = generated_default_system()
     write_ssd(system, directory / "stretcher.ssd", _physics_connectors)
     for name, values in shipped_parameter_sets().items():
-        write_ssv(name, values, directory / "resources" / f"{name}.ssv")
+        write_ssv(PARAMETER_SET, values, directory / "resources" / f"{name}.ssv")
 
 
 if __name__ == "__main__":

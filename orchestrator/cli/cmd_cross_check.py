@@ -1,0 +1,87 @@
+"""`stretcher-fmi cross-check`: the same system in other tools' FMI masters beside ours."""
+from __future__ import annotations
+
+import sys
+
+from stretcher_fmi.errors import InputError
+
+from ..files import to_json
+from .common import add_scenario_arguments, positive_float, scenario_from_args
+from .output import table
+
+DEFAULT_MASTERS = "libcosim,ecos,fmpy"
+DEFAULT_DURATION = 10.0
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "cross-check", help="run the system in libcosim, ecos and FMPy's SSP master beside ours",
+        description="Run one system (an .ssp from export-ssp via --system, or the scenario the "
+                    "other flags describe, exported to a private temporary folder) in our "
+                    "master and in other tools' FMI masters at the same step, and print the "
+                    "Wk-weighted r.m.s. of floor, deck and pelvis vertical acceleration with "
+                    "each master's difference to ours under Jacobi (the others also step "
+                    "Jacobi-like). Each other master runs in a child process. Nothing is "
+                    "written to disk.")
+    add_scenario_arguments(p)
+    p.set_defaults(duration=None)
+    p.add_argument("--with", dest="masters", default=DEFAULT_MASTERS, metavar="M1,M2",
+                   help=f"the other masters, comma-separated (default {DEFAULT_MASTERS}: "
+                        f"libcosimpy, ecospy and fmpy must be installed; "
+                        f"pip install \"stretcher-fmi[test]\" has them)")
+    p.add_argument("--timeout", type=positive_float, default=600.0, metavar="S",
+                   help="seconds each other master may take (default 600)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from ..cosim.interop import check_masters
+    from ..cosim.scenario import prepare
+    from ..studies.cross_check import REFERENCE, ExportedScenario, cross_check
+    if getattr(args, "algorithm", "gauss-seidel") != "gauss-seidel":
+        raise InputError("cross-check runs our master with both algorithms: drop --algorithm")
+    masters = check_masters(m for m in args.masters.split(",") if m.strip())
+    if args.duration is None and not args.system:
+        args.duration = DEFAULT_DURATION  # the other masters are slower than ours
+    scenario = scenario_from_args(args)
+    prepare(scenario)  # every input error before any work; fills in what --system stores
+    progress = None if args.json else (lambda name: print(f"running {name} ...", file=sys.stderr))
+    if args.system:
+        rows = cross_check(args.system, masters, scenario.step, scenario.duration, args.timeout, progress)
+    else:
+        with ExportedScenario(scenario) as ssp:
+            rows = cross_check(ssp, masters, scenario.step, scenario.duration, args.timeout, progress)
+    if args.json:
+        print(to_json({"system": args.system, "step_s": scenario.step, "duration_s": scenario.duration,
+                       "reference": REFERENCE,
+                       "masters": [dict(master=r.master, aw_z=r.aw, diff_pct=r.diff_pct, error=r.error,
+                                        wall_time_s=r.wall_s) for r in rows]}))
+    else:
+        _print(rows, scenario, args.system)
+    return 1 if any(r.error for r in rows) else 0
+
+
+def _pct(value) -> str:
+    return "n/a" if value is None else f"{value:+.3f} %"
+
+
+def _print(rows, scenario, system) -> None:
+    from ..cosim.scenario import road_name
+    what = system or f"the default system ({scenario.isolator} on {road_name(scenario)})"
+    print(f"cross-check of {what}: {scenario.duration:g} s at step {scenario.step:g} s; "
+          f"Wk-weighted r.m.s. of the vertical acceleration (m/s²), and the difference to "
+          f"stretcher-fmi (jacobi)")
+    body = []
+    for r in rows:
+        if r.error:
+            body.append([r.master, "-", "-", "-", "-", "-", "-", "-"])
+            continue
+        body.append([r.master, r.aw.get("floor", float("nan")), r.aw.get("deck", float("nan")),
+                     r.aw.get("pelvis", float("nan")),
+                     _pct(r.diff_pct.get("floor")), _pct(r.diff_pct.get("deck")),
+                     _pct(r.diff_pct.get("pelvis")), f"{r.wall_s:.1f}"])
+    print(table(body, ["master", "floor", "deck", "pelvis", "Δ floor", "Δ deck", "Δ pelvis", "wall s"]))
+    for r in rows:
+        if r.error:
+            print(f"{r.master}: {r.error}")
