@@ -135,3 +135,42 @@ def test_cross_check_bad_input_is_one_line(args, message, tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], proc.stderr
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def _edited(src, dst, old, new, count=1):
+    """A copy of the archive with an edit of its SystemStructure.ssd (count -1: every
+    occurrence)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "SystemStructure.ssd":
+                text = data.decode()
+                assert text.count(old) >= max(count, 1), old
+                data = text.replace(old, new, count).encode()
+            zout.writestr(item, data)
+    return dst
+
+
+def test_a_renamed_occupant_is_refused_before_the_run(exported, tmp_path):
+    ssp = _edited(exported, tmp_path / "renamed.ssp", 'Occupant"', 'Patient"', count=-1)
+    proc = run_cli("run", "--system", str(ssp), "--no-plots", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no component named 'Occupant'" in lines[0], proc.stderr
+    assert "Patient" in lines[0] and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("factor", ["0.0", "-1.0", "1e-300"])
+def test_a_changed_connection_factor_has_no_coupling_estimate_of_the_default_chain(exported, tmp_path, factor):
+    """The coupling model is that of the shipped chain: with a factor on one of the
+    Isolator -> Vehicle forces it says n/a and why, never the shipped chain's figure."""
+    conn = '<ssd:Connection startElement="Isolator" startConnector="force1_z" endElement="Vehicle" endConnector="deck_force1_z" />'
+    scaled = conn.replace(" />", f'><ssc:LinearTransformation factor="{factor}" offset="0.0" /></ssd:Connection>')
+    ssp = _edited(exported, tmp_path / "f.ssp", conn, scaled)
+    proc = run_cli("run", "--system", str(ssp), "--duration", "1.5", "--no-plots", "--json",
+                   "--out", str(tmp_path / "o"))
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["coupling_error_pct"] is None
+    assert "connections differ from the default chain's" in summary["coupling_error_note"]
+    assert f"deck_force1_z with factor {float(factor):g}" in summary["coupling_error_note"]

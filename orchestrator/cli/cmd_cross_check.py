@@ -9,7 +9,7 @@ from ..files import to_json
 from .common import add_scenario_arguments, positive_float, scenario_from_args
 from .output import table
 
-DEFAULT_MASTERS = "libcosim,ecos,fmpy"
+ALL_MASTERS = "libcosim,ecos,fmpy"
 DEFAULT_DURATION = 10.0
 
 
@@ -25,10 +25,11 @@ def register(sub) -> None:
                     "written to disk.")
     add_scenario_arguments(p)
     p.set_defaults(duration=None)
-    p.add_argument("--with", dest="masters", default=DEFAULT_MASTERS, metavar="M1,M2",
-                   help=f"the other masters, comma-separated (default {DEFAULT_MASTERS}: "
-                        f"libcosimpy, ecospy and fmpy must be installed; "
-                        f"pip install \"stretcher-fmi[test]\" has them)")
+    p.add_argument("--with", dest="masters", default=None, metavar="M1,M2",
+                   help=f"the other masters, comma-separated, of {ALL_MASTERS} (default: each of "
+                        f"them installed here, fmpy always; pip install \"stretcher-fmi[crosscheck]\" "
+                        f"adds libcosim and ecos); a master named here that is not installed is "
+                        f"refused")
     p.add_argument("--timeout", type=positive_float, default=600.0, metavar="S",
                    help="seconds each other master may take (default 600)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
@@ -36,12 +37,18 @@ def register(sub) -> None:
 
 
 def main(args) -> int:
-    from ..cosim.interop import check_masters
+    from ..cosim.interop import check_masters, installed_masters
     from ..cosim.scenario import prepare
     from ..studies.cross_check import REFERENCE, ExportedScenario, cross_check
     if getattr(args, "algorithm", "gauss-seidel") != "gauss-seidel":
         raise InputError("cross-check runs our master with both algorithms: drop --algorithm")
-    masters = check_masters(m for m in args.masters.split(",") if m.strip())
+    if args.masters is None:
+        masters, missing = installed_masters(ALL_MASTERS.split(","))
+        for name in missing:
+            print(f"note: {name} is not installed here, so it is left out "
+                  f"(pip install \"stretcher-fmi[crosscheck]\")", file=sys.stderr)
+    else:
+        masters = check_masters(m for m in args.masters.split(",") if m.strip())
     if args.duration is None and not args.system:
         args.duration = DEFAULT_DURATION  # the other masters are slower than ours
     scenario = scenario_from_args(args)

@@ -32,7 +32,8 @@ def linear_chain(system, params: dict, algorithm: str):
     """(LinearChain, None) for a chain the model represents, else (None, reason); the last
     few are kept (a run checks its step before and estimates its error after)."""
     key = (algorithm, tuple(sorted((n, el.source) for n, el in system.elements.items())),
-           repr(sorted((i, sorted(v.items())) for i, v in params.items() if i != "Road")))
+           repr(sorted((i, sorted(v.items())) for i, v in params.items() if i != "Road")),
+           tuple(system.connections))
     if key not in _CHAINS:
         if len(_CHAINS) >= 4:
             _CHAINS.pop(next(iter(_CHAINS)))
@@ -53,6 +54,15 @@ def _linear_chain(system, params: dict, algorithm: str):
         return None, "the chain is not Road, Vehicle, Isolator and Occupant of this package"
     if iso is None or physics_class(iso) is None:
         return None, "the isolator is a user's FMU (no linear model of it)"
+    from .system import default_connections
+    shipped = set(default_connections("Vehicle"))
+    extra = [c for c in system.connections if c not in shipped]  # the system's own first
+    differ = extra + sorted(shipped - set(system.connections), key=lambda c: c.label())
+    if differ:  # the model is that of the shipped chain's coupling, factors included
+        c = differ[0]
+        what = f"{c.label()} with factor {c.factor:g}" if c.factor != 1.0 else c.label()
+        return None, (f"the system's connections differ from the default chain's "
+                      f"({len(differ)} differ, e.g. {what})")
     if params.get("Vehicle", {}).get("excitation_mode", 0) == 1:
         return None, "the Vehicle replays axle motion (excitation_mode 1)"
     try:

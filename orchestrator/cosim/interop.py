@@ -192,6 +192,17 @@ def check_masters(names) -> list[str]:
     return out
 
 
+def installed_masters(names) -> tuple[list[str], list[str]]:
+    """(the masters of `names` importable here, those that are not)."""
+    ok, missing = [], []
+    for name in names:
+        try:
+            ok += check_masters([name])
+        except InputError:
+            missing.append(name)
+    return ok, missing
+
+
 def master_version(name: str) -> str:
     """The installed version of a master's package ('' if unknown)."""
     from importlib.metadata import PackageNotFoundError, version

@@ -439,6 +439,21 @@ def check_components(system: System, params: dict[str, dict]) -> None:
             _CHECKED.add(key)
 
 
+# the instances the run's recording and comfort summary read (RECORDED, summarize)
+SUMMARY_INSTANCES = ("Vehicle", "Isolator", "Occupant")
+
+
+def _check_instances(system: System) -> None:
+    """A system whose chain lacks an instance the summary reads would run and print '-':
+    refused, naming the missing instance and the ones there are."""
+    missing = [n for n in SUMMARY_INSTANCES if n not in system.elements]
+    if missing:
+        raise InputError(f"system '{system.name}' has no component named "
+                         f"{' or '.join(repr(m) for m in missing)}: the comfort summary reads "
+                         f"{', '.join(SUMMARY_INSTANCES)} (its components: "
+                         f"{', '.join(system.elements)})")
+
+
 def _check_connections(system: System) -> None:
     """Every connection joins an output to an input of components this package knows (a
     user's own FMU is checked by the master against its modelDescription), and no input
@@ -662,6 +677,7 @@ def prepare(scenario: Scenario, check_step: bool = True) -> tuple[System, dict]:
     from .coupling_check import check_step as check_coupling_step
     scenario.check()
     system = load_system(scenario)
+    _check_instances(system)
     params = parameters_for(system, scenario)
     check_components(system, params)
     if check_step:
