@@ -174,3 +174,16 @@ def test_a_changed_connection_factor_has_no_coupling_estimate_of_the_default_cha
     assert summary["coupling_error_pct"] is None
     assert "connections differ from the default chain's" in summary["coupling_error_note"]
     assert f"deck_force1_z with factor {float(factor):g}" in summary["coupling_error_note"]
+
+
+def test_isolator_and_set_beside_system_say_what_they_replace(exported, tmp_path):
+    proc = run_cli("run", "--system", str(exported), "--isolator", "wirerope",
+                   "--set", "Occupant.patient_mass=90", "--set", "Occupant.deck_mass=40",
+                   "--duration", "4", "--no-plots", "--json", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 0, proc.stderr
+    notes = [line for line in proc.stderr.splitlines() if line.startswith("note:")]
+    name = exported.name
+    assert notes == [f"note: --isolator WireRope replaces the isolator that {name} stores (Damped, with its parameters)",
+                     f"note: --set Occupant.patient_mass=90.0 replaces the 110.0 that {name} stores"]
+    summary = json.loads(proc.stdout)
+    assert (summary["isolator"], summary["road"]) == ("WireRope", "asphalt")

@@ -131,6 +131,7 @@ def load_system(scenario: Scenario) -> System:
         if not scenario.system_file:
             return default_system(scenario.isolator, scenario.vehicle)
         system = load_system(Scenario(**{**scenario.__dict__, "isolator": None}))
+        _notes_once([_replaces_isolator(scenario, system, fmu.name)])
         return system.swap("Isolator", source_name(fmu), lambda s: _fmu_ports(fmu))
     if scenario.system_file:
         from .ssp_archive import load_ssp
@@ -140,6 +141,7 @@ def load_system(scenario: Scenario) -> System:
         system = default_system(scenario.isolator, scenario.vehicle)
     if scenario.system_file and scenario.isolator and "Isolator" in system.elements \
             and system.elements["Isolator"].source != scenario.isolator:
+        _notes_once([_replaces_isolator(scenario, system, scenario.isolator)])
         system = swap_isolator(system, scenario.isolator)
     if "Isolator" in system.elements:
         scenario.isolator = system.elements["Isolator"].source
@@ -197,6 +199,12 @@ def adopt_stored_experiment(scenario: Scenario, system: System) -> list[str]:
             scenario.stored_road_label = label
     scenario.check()
     return notes
+
+
+def _replaces_isolator(scenario: Scenario, system: System, given: str) -> str:
+    stored = system.elements["Isolator"].source
+    return (f"--isolator {given} replaces the isolator that {Path(scenario.system_file).name} "
+            f"stores ({stored}, with its parameters)")
 
 
 # the road a system stores, as Scenario.road: its Road keeps the .ssv's settings
@@ -313,6 +321,12 @@ def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
             user.setdefault(inst, {})[pname] = _check_foreign(inst, foreign[source], pname, value)
             continue
         user.setdefault(inst, {})[pname] = check_parameter(inst, source, pname, value)
+    if scenario.system_file:  # a --set value that replaces one the archive stores says so
+        where = Path(scenario.system_file).name
+        _notes_once([f"--set {inst}.{k}={v} replaces the {system.elements[inst].parameters[k]} "
+                     f"that {where} stores" for inst, values in user.items() for k, v in values.items()
+                     if k in system.elements[inst].parameters
+                     and system.elements[inst].parameters[k] != v])
     for inst, values in user.items():
         params[inst].update(values)
     _share_layout(system, params, user, foreign)
