@@ -91,6 +91,8 @@ def ssv_param(text, name, new_value_xml):
 
 
 FIRST_CONN = 'startElement="Road" startConnector="wheel_fl_z" endElement="Vehicle" endConnector="wheel_fl_z"'
+# a connection's closing tag with a LinearTransformation inside (the shipped system has none)
+LT = '><ssc:LinearTransformation {} /></ssd:Connection>'
 
 
 def ssp_cases(base):
@@ -116,10 +118,10 @@ def ssp_cases(base):
          lambda t: make_ssp(base, t / "e.ssp", ssd=lambda s: once(s, FIRST_CONN + " />", FIRST_CONN + " />\n<ssd:Connection " + FIRST_CONN.replace('startConnector="wheel_fl_z"', 'startConnector="wheel_fr_z"') + " />")),
          ["input Vehicle.wheel_fl_z is already connected from Road.wheel_fl_z"]),
         ("ssp: non-numeric connection factor",
-         lambda t: make_ssp(base, t / "f.ssp", ssd=lambda s: once(s, 'factor="-1.0"', 'factor="minus one"')),
+         lambda t: make_ssp(base, t / "f.ssp", ssd=lambda s: once(s, FIRST_CONN + " />", FIRST_CONN + LT.format('factor="minus one" offset="0.0"'))),
          ["factor 'minus one' is not a number"]),
         ("ssp: unsupported connection offset",
-         lambda t: make_ssp(base, t / "f2.ssp", ssd=lambda s: once(s, 'offset="0.0"', 'offset="0.5"')),
+         lambda t: make_ssp(base, t / "f2.ssp", ssd=lambda s: once(s, FIRST_CONN + " />", FIRST_CONN + LT.format('factor="1.0" offset="0.5"'))),
          ["offset is not supported"]),
         ("ssp: non-numeric stop time",
          lambda t: make_ssp(base, t / "g.ssp", ssd=lambda s: s.replace('stopTime="', 'stopTime="x', 1)),

@@ -33,10 +33,11 @@ def register(sub) -> None:
 
 def parameter_table(scenario) -> list[dict]:
     from ..cosim.components import physics_class
-    from ..cosim.scenario import check_components, load_system, parameters_for, user_fmu_paths
+    from ..cosim.scenario import check_components, flush_notes, load_system, parameters_for, user_fmu_paths
     system = load_system(scenario)
     values = parameters_for(system, scenario)
     check_components(system, values)  # a value the run would refuse is refused here too
+    flush_notes()
     foreign = user_fmu_paths(scenario)
     rows = []
     for name, el in system.elements.items():

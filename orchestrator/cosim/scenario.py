@@ -218,12 +218,22 @@ def road_name(scenario: Scenario) -> str | None:
     return scenario.road
 
 
+_PENDING_NOTES: list = []
+
+
 def _notes_once(messages: list[str]) -> None:
-    """Print each note once per process, as `_warn_once` does the warnings."""
-    for msg in messages:
+    """Keep the notes for `flush_notes`: they are printed once the scenario has passed every
+    check, so that bad input stays one line."""
+    _PENDING_NOTES.extend(m for m in messages if m not in _PENDING_NOTES)
+
+
+def flush_notes() -> None:
+    """Print the pending notes, each once per process (as `_warn_once` does the warnings)."""
+    for msg in _PENDING_NOTES:
         if msg not in _WARNED:
             _WARNED.add(msg)
             print(f"note: {msg}", file=sys.stderr)
+    _PENDING_NOTES.clear()
 
 
 def _fmu_ports(path: Path) -> tuple[set, set]:
@@ -409,7 +419,7 @@ def _check_key(source, values):
     return tuple(key)
 
 
-def check_components(system: System, params: dict[str, dict]) -> None:
+def check_components(system: System, params: dict[str, dict], foreign: dict | None = None) -> None:
     """Set up each component's physics class with its parameters, as its FMU will at
     initialisation: consistency checks, a road CSV, size limits fail here as InputError.
     A parameter set that passed once is not set up again (the road table costs ~40 ms).
@@ -419,9 +429,12 @@ def check_components(system: System, params: dict[str, dict]) -> None:
     system : System
     params : dict of str to dict
         From `parameters_for`.
+    foreign : dict of str to Path, optional
+        The user's FMUs by source (`user_fmu_paths`): their connections are checked
+        against their modelDescription here too, before any work.
     """
     from stretcher_fmi.errors import StretcherError
-    _check_connections(system)
+    _check_connections(system, {s: _fmu_ports(p) for s, p in (foreign or {}).items()})
     for inst, el in system.elements.items():
         cls = physics_class(el.source)
         if cls is None:
@@ -468,16 +481,22 @@ def _check_instances(system: System) -> None:
                          f"{', '.join(system.elements)})")
 
 
-def _check_connections(system: System) -> None:
-    """Every connection joins an output to an input of components this package knows (a
-    user's own FMU is checked by the master against its modelDescription), and no input
-    is connected twice."""
+def _check_connections(system: System, foreign_ports: dict) -> None:
+    """Every connection joins an output to an input of components this package knows, or of
+    a user's FMU as its modelDescription declares them (`foreign_ports`: source -> (inputs,
+    outputs)), and no input is connected twice."""
     seen = {}
     for c in system.connections:
         for end, conn_name, kind in ((c.start_element, c.start_connector, "output"),
                                      (c.end_element, c.end_connector, "input")):
-            cls = physics_class(system.elements[end].source)
-            names = (cls.output_names() if kind == "output" else cls.input_names()) if cls else None
+            source = system.elements[end].source
+            cls = physics_class(source)
+            if cls is not None:
+                names = cls.output_names() if kind == "output" else cls.input_names()
+            elif source in foreign_ports:
+                names = foreign_ports[source][1 if kind == "output" else 0]
+            else:
+                names = None
             if names is not None and conn_name not in names:
                 raise InputError(f"connection {c.label()}: '{conn_name}' is not an {kind} of "
                                  f"{end} ({system.elements[end].source})")
@@ -690,12 +709,14 @@ def prepare(scenario: Scenario, check_step: bool = True) -> tuple[System, dict]:
     """
     from .coupling_check import check_step as check_coupling_step
     scenario.check()
+    _PENDING_NOTES.clear()  # those of a scenario that failed its checks are void
     system = load_system(scenario)
     _check_instances(system)
     params = parameters_for(system, scenario)
-    check_components(system, params)
+    check_components(system, params, user_fmu_paths(scenario))
     if check_step:
         check_coupling_step(system, params, scenario.step, scenario.algorithm)
+    flush_notes()
     return system, params
 
 

@@ -12,12 +12,13 @@ def export(scenario, output: Path) -> Path:
     loads, overrides), so another master runs exactly what `run` would."""
     from .fmu_build import ensure_fmus
     from .master import model_description
-    from .scenario import check_components, load_system, parameters_for, user_fmu_paths
+    from .scenario import check_components, flush_notes, load_system, parameters_for, user_fmu_paths
     from .ssp_archive import check_target, write_ssp
     check_target(output)  # an unusable OUT.ssp is found before the FMUs are built
     system = load_system(scenario)
     params = parameters_for(system, scenario)
     check_components(system, params)  # never export a system the run would refuse
+    flush_notes()
     system.stop_time = system.start_time + scenario.duration
     system.step_size = scenario.step
     paths = user_fmu_paths(scenario)
