@@ -77,9 +77,9 @@ def sources_hash() -> str:
     h = hashlib.sha256(pythonfmu.__version__.encode())
     h.update(json.dumps(native_loader.host_facts(), sort_keys=True).encode())
     own = [Path(__file__), Path(units.__file__), Path(experiment.__file__),
-           Path(native_loader.__file__), native_loader.LOADER_SOURCE]
+           Path(native_loader.__file__), *native_loader.LOADER_SOURCES]
     for path in _physics_files() + sorted(FMU_SOURCES.glob("*/*")) + own:
-        if path.is_file() and path.suffix in {".py", ".md", ".csv", ".c"}:
+        if path.is_file() and path.suffix in {".py", ".md", ".csv", ".c", ".h"}:
             h.update(path.name.encode())
             h.update(path.read_bytes())
     return h.hexdigest()[:16]

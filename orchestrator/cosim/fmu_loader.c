@@ -1,19 +1,19 @@
 /* Native loader of a stretcher-fmi FMU (binaries/linux64/<modelIdentifier>.so).
 
-Compiled by `stretcher-fmi build` (orchestrator/cosim/native_loader.py) with the facts of the
-building Python in sfmi_loader_config.h; pythonfmu 0.7's own binary sits next to it as
+Compiled by `stretcher-fmi build` (orchestrator/cosim/native_loader.py) together with
+fmu_python.c; sfmi_loader_config.h holds the Python minor versions served and the path of the
+interpreter that built the FMU. pythonfmu 0.7's own binary sits next to it as
 libpythonfmu-export.so and does the FMI work. This file only makes that binary usable from
-any FMI 2.0 host, Python or not (docs/design.md §8):
+any FMI 2.0 host, Python or not, on any machine with a suitable Python (docs/design.md §8):
 
-- libpython: pythonfmu's binary does not link it (undefined symbol _Py_NoneStruct in a
-  non-Python host). If the process has no Python C API yet, the recorded libpython is loaded
-  RTLD_GLOBAL before pythonfmu's binary; in a Python host the running interpreter serves.
-- interpreter: without PYTHONHOME an embedded interpreter takes its home from the first
-  `python3` on PATH, and Py_Initialize ends the host process when that fails. Here it is
-  started with PyConfig: the recorded home and site-packages (with numpy) unless PYTHONHOME /
-  PYTHONPATH are set, no bytecode writing, no signal handlers. A failure is logged through
-  the host's logger and fmi2Instantiate returns NULL. It is never finalised (as in a Python
-  host, where pythonfmu does not finalise either).
+- libpython and the interpreter: pythonfmu's binary does not link libpython (undefined
+  symbol _Py_NoneStruct in a non-Python host), and Py_Initialize takes its home from the
+  first `python3` on PATH and ends the host process when that fails. If the process has no
+  Python yet, fmu_python.c finds one (STRETCHER_FMI_PYTHON, the building interpreter, PATH),
+  loads its libpython RTLD_GLOBAL before pythonfmu's binary and starts it; in a Python host
+  the running interpreter serves. A failure is logged through the host's logger and
+  fmi2Instantiate returns NULL. It is never finalised (as in a Python host, where pythonfmu
+  does not finalise either).
 - resource URI: pythonfmu strips "file://" and nothing else, then crashes on any other legal
   form; here file:///p, file://localhost/p, file:/p and a plain absolute path become /p
   (percent-decoded); anything else is refused with a message.
@@ -25,7 +25,6 @@ any FMI 2.0 host, Python or not (docs/design.md §8):
 Every other FMI function is forwarded unchanged.
 */
 #define _GNU_SOURCE
-#include <Python.h>
 #include <ctype.h>
 #include <dlfcn.h>
 #include <pthread.h>
@@ -36,6 +35,7 @@ Every other FMI function is forwarded unchanged.
 #include <unistd.h>
 
 #include "fmi2Functions.h"
+#include "fmu_loader.h"
 #include "sfmi_loader_config.h"
 
 #define F(name) static name##TYPE* real_##name;
@@ -57,16 +57,17 @@ static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
 static int loaded;  /* 0 not yet, 1 ready, -1 failed (never retried: Python may be half up) */
 static void (*finalize_guard)(void);
 
-static void logf_(const fmi2CallbackFunctions* cb, fmi2String instance, const char* fmt, ...)
+void sfmi_log(const fmi2CallbackFunctions* cb, fmi2String instance, fmi2Status status,
+              const char* fmt, ...)
 {
-    char msg[2048];
+    char msg[4096];
     va_list args;
     va_start(args, fmt);
     vsnprintf(msg, sizeof msg, fmt, args);
     va_end(args);
+    const char* category = status == fmi2OK ? "logAll" : "logStatusError";
     if (cb && cb->logger)
-        cb->logger(cb->componentEnvironment, instance ? instance : "", fmi2Error, "logStatusError",
-                   "%s", msg);
+        cb->logger(cb->componentEnvironment, instance ? instance : "", status, category, "%s", msg);
     else
         fprintf(stderr, "%s: %s\n", instance ? instance : "FMU", msg);
 }
@@ -93,79 +94,22 @@ static int own_folder(char* out, size_t size)
     return ok;
 }
 
-static int start_python(const fmi2CallbackFunctions* cb, fmi2String instance)
-{
-    int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    if (!is_initialized) {
-        void* lib = dlopen(SFMI_LIBPYTHON, RTLD_NOW | RTLD_GLOBAL);
-        if (!lib) lib = dlopen(SFMI_LIBPYTHON_SONAME, RTLD_NOW | RTLD_GLOBAL);
-        if (!lib) {
-            logf_(cb, instance, "cannot load %s (built with %s): %s; install that shared Python "
-                  "%s or run the FMU from a Python %s process", SFMI_LIBPYTHON_SONAME,
-                  SFMI_LIBPYTHON, dlerror(), SFMI_PY_VERSION, SFMI_PY_VERSION);
-            return 0;
-        }
-        is_initialized = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-        if (!is_initialized) {
-            logf_(cb, instance, "%s has no Py_IsInitialized", SFMI_LIBPYTHON);
-            return 0;
-        }
-    }
-    if (is_initialized()) return 1;  /* a Python host, or an earlier instance */
-
-    /* Not started yet: the process's Python must be the one the config layout is for. */
-    const char* (*get_version)(void) = (const char* (*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
-    const char* version = get_version ? get_version() : "?";
-    size_t n = strlen(SFMI_PY_VERSION);
-    if (strncmp(version, SFMI_PY_VERSION, n) != 0 || (version[n] != '.' && version[n] != ' ')) {
-        logf_(cb, instance, "this process has Python %.20s loaded but not started; the FMU "
-              "was built for Python %s", version, SFMI_PY_VERSION);
-        return 0;
-    }
-#define SYM(name) __typeof__(&name) p_##name = (__typeof__(&name))dlsym(RTLD_DEFAULT, #name); \
-    if (!p_##name) { logf_(cb, instance, "libpython has no %s", #name); return 0; }
-    SYM(PyConfig_InitPythonConfig) SYM(PyConfig_SetBytesString) SYM(Py_InitializeFromConfig)
-    SYM(PyConfig_Clear) SYM(PyStatus_Exception) SYM(PyEval_SaveThread)
-#undef SYM
-    PyConfig config;
-    p_PyConfig_InitPythonConfig(&config);
-    config.write_bytecode = 0;           /* never write __pycache__ into resources/ */
-    config.install_signal_handlers = 0;  /* SIGINT etc. stay the host's */
-    PyStatus status = {0};
-    if (!getenv("PYTHONHOME"))
-        status = p_PyConfig_SetBytesString(&config, &config.home, SFMI_PY_HOME);
-    if (!p_PyStatus_Exception(status) && !getenv("PYTHONPATH") && SFMI_PY_PATH[0])
-        status = p_PyConfig_SetBytesString(&config, &config.pythonpath_env, SFMI_PY_PATH);
-    if (!p_PyStatus_Exception(status)) status = p_Py_InitializeFromConfig(&config);
-    p_PyConfig_Clear(&config);
-    if (p_PyStatus_Exception(status)) {
-        logf_(cb, instance, "Python %s did not start (%s%s%s) with home %s; set PYTHONHOME to "
-              "the prefix of a Python %s with numpy", SFMI_PY_VERSION,
-              status.func ? status.func : "", status.func ? ": " : "",
-              status.err_msg ? status.err_msg : "unknown error",
-              getenv("PYTHONHOME") ? getenv("PYTHONHOME") : SFMI_PY_HOME, SFMI_PY_VERSION);
-        return 0;
-    }
-    p_PyEval_SaveThread();  /* release the GIL: pythonfmu takes it per call, from any thread */
-    return 1;
-}
-
 static int load_pythonfmu(const fmi2CallbackFunctions* cb, fmi2String instance)
 {
     char path[4096];
     if (!own_folder(path, sizeof path - sizeof SFMI_PYTHONFMU_LIB - 1)) {
-        logf_(cb, instance, "cannot find the folder of the FMU binary");
+        sfmi_log(cb, instance, fmi2Error, "cannot find the folder of the FMU binary");
         return 0;
     }
     strcat(path, "/" SFMI_PYTHONFMU_LIB);
     void* lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
-        logf_(cb, instance, "cannot load %s: %s", path, dlerror());
+        sfmi_log(cb, instance, fmi2Error, "cannot load %s: %s", path, dlerror());
         return 0;
     }
 #define F(name)                                                                         \
     real_##name = (name##TYPE*)dlsym(lib, #name);                                       \
-    if (!real_##name) { logf_(cb, instance, "%s has no %s", path, #name); return 0; }
+    if (!real_##name) { sfmi_log(cb, instance, fmi2Error, "%s has no %s", path, #name); return 0; }
     FMI2_FORWARDED
 #undef F
     finalize_guard = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
@@ -207,24 +151,24 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 {
     char path[4096], probe[4096 + 32];
     if (!fmuResourceLocation || !resource_path(fmuResourceLocation, path, sizeof path)) {
-        logf_(functions, instanceName, "fmi2Instantiate: resource location '%s' is not a local "
+        sfmi_log(functions, instanceName, fmi2Error, "fmi2Instantiate: resource location '%s' is not a local "
               "file URI (file:///abs/path)", fmuResourceLocation ? fmuResourceLocation : "(null)");
         return NULL;
     }
     snprintf(probe, sizeof probe, "%s/slavemodule.txt", path);
     if (access(probe, R_OK) != 0) {
-        logf_(functions, instanceName, "fmi2Instantiate: %s is not this FMU's resources folder "
+        sfmi_log(functions, instanceName, fmi2Error, "fmi2Instantiate: %s is not this FMU's resources folder "
               "(no slavemodule.txt)", path);
         return NULL;
     }
     pthread_mutex_lock(&load_lock);
     int first = !loaded;
     if (first)
-        loaded = start_python(functions, instanceName) && load_pythonfmu(functions, instanceName) ? 1 : -1;
+        loaded = sfmi_start_python(functions, instanceName, loggingOn) && load_pythonfmu(functions, instanceName) ? 1 : -1;
     int ok = loaded == 1;
     pthread_mutex_unlock(&load_lock);
     if (!ok) {
-        if (!first) logf_(functions, instanceName, "fmi2Instantiate: Python could not be started "
+        if (!first) sfmi_log(functions, instanceName, fmi2Error, "fmi2Instantiate: Python could not be started "
                           "earlier in this process (see the first message)");
         return NULL;
     }

@@ -1,14 +1,16 @@
-"""What makes a built FMU load in a native (non-Python) FMI host on the machine that built it.
+"""What makes a built FMU load in a native (non-Python) FMI host, here or on another machine.
 
 pythonfmu 0.7's linux64 binary works only inside a Python process (docs/design.md §8). The
-build therefore puts a small C loader (fmu_loader.c, compiled here with the machine's C
-compiler) in its place as ``binaries/linux64/<id>.so`` and keeps pythonfmu's binary beside
-it as ``libpythonfmu-export.so``. The loader carries the facts of the building Python,
-recorded at build time (``host_facts``): the shared libpython, the interpreter's home and
-the folder numpy is imported from. Without a C compiler or a shared libpython the FMUs are
-built as before and load in Python hosts only; ``check_host`` says which.
+build therefore puts a small C loader (fmu_loader.c + fmu_python.c, compiled here with the
+machine's C compiler, no Python headers) in its place as ``binaries/linux64/<id>.so`` and
+keeps pythonfmu's binary beside it as ``libpythonfmu-export.so``. At the first
+fmi2Instantiate the loader finds a Python (``STRETCHER_FMI_PYTHON``, else the interpreter
+that built the FMU if it still exists, else ``python3`` / ``python3.1x`` on PATH) of one of
+the minor versions in ``SERVED_VERSIONS`` with numpy, and starts it. Without a C compiler
+the FMUs are built as before and load in Python hosts only; ``check_host`` says which.
 
-The same facts go into the FMU cache key, so another Python or numpy rebuilds the FMUs.
+The facts recorded (``host_facts``) go into the FMU cache key, so another building Python
+rebuilds the FMUs (its .pyc are in them).
 """
 from __future__ import annotations
 
@@ -22,12 +24,17 @@ from functools import lru_cache
 from pathlib import Path
 
 LOADER_SOURCE = Path(__file__).with_name("fmu_loader.c")
+LOADER_SOURCES = (LOADER_SOURCE, Path(__file__).with_name("fmu_python.c"), Path(__file__).with_name("fmu_loader.h"))
 HOST_SOURCE = Path(__file__).with_name("native_host.c")
 PYTHONFMU_LIB = "libpythonfmu-export.so"  # pythonfmu's binary, renamed (its SONAME)
+# CPython minor versions pythonfmu 0.7's one linux64 binary was run with through the native
+# host (load, step, free; tests/test_native_portable.py): a host with another version is told so.
+SERVED_VERSIONS = ("3.10", "3.11", "3.12", "3.13")
+SERVED_TEXT = f"{SERVED_VERSIONS[0]}\u2013{SERVED_VERSIONS[-1]}"
 
 
 def host_facts() -> dict:
-    """The building Python as the loader needs it, and why a native loader cannot be built
+    """The building Python as the loader records it, and why a native loader cannot be built
     (``missing``, empty when it can).
 
     Returns
@@ -35,32 +42,16 @@ def host_facts() -> dict:
     dict
     """
     import sys
-
-    import numpy
-    shared = bool(sysconfig.get_config_var("Py_ENABLE_SHARED"))
-    libdir = sysconfig.get_config_var("LIBDIR") or ""
-    soname = sysconfig.get_config_var("INSTSONAME") or ""
     facts = {
         "version": f"{sys.version_info.major}.{sys.version_info.minor}",
         "full_version": sys.version.split()[0],
-        "abi": sysconfig.get_config_var("SOABI") or "",
-        "home": sys.base_prefix if sys.base_prefix == sys.base_exec_prefix
-        else f"{sys.base_prefix}:{sys.base_exec_prefix}",
-        "libpython": os.path.join(libdir, soname),
-        "soname": soname,
-        "numpy_path": str(Path(numpy.__file__).resolve().parent.parent),
-        "include": sysconfig.get_paths()["include"],
+        "executable": sys.executable,
+        "served": " ".join(SERVED_VERSIONS),
         "compiler": _compiler() or "",
     }
     missing = []
     if not sys.platform.startswith("linux"):
         missing.append(f"native loader only for linux64 (this is {sys.platform})")
-    if not shared or not os.path.isfile(facts["libpython"]):
-        missing.append(f"Python {facts['full_version']} is not a shared build (no "
-                       f"{soname or 'libpython'} in {libdir or '?'}; e.g. pyenv: "
-                       f"PYTHON_CONFIGURE_OPTS=--enable-shared)")
-    if not os.path.isfile(os.path.join(facts["include"], "Python.h")):
-        missing.append(f"no Python.h in {facts['include']} (install the Python headers)")
     if not facts["compiler"]:
         missing.append("no C compiler (cc) on PATH")
     facts["missing"] = "; ".join(missing)
@@ -102,16 +93,16 @@ def loader_binary() -> bytes | None:
     facts = host_facts()
     if facts["missing"]:
         return None
-    config = {"SFMI_PY_VERSION": facts["version"], "SFMI_PY_HOME": facts["home"],
-              "SFMI_PY_PATH": facts["numpy_path"], "SFMI_LIBPYTHON": facts["libpython"],
-              "SFMI_LIBPYTHON_SONAME": facts["soname"], "SFMI_PYTHONFMU_LIB": PYTHONFMU_LIB}
+    config = {"SFMI_PY_SERVED": facts["served"], "SFMI_PY_SERVED_TEXT": SERVED_TEXT,
+              "SFMI_PY_BUILT_WITH": facts["executable"], "SFMI_PYTHONFMU_LIB": PYTHONFMU_LIB}
     with tempfile.TemporaryDirectory(prefix="sfmi_loader_") as tmp:
         tmp = Path(tmp)
         (tmp / "sfmi_loader_config.h").write_text(
             "".join(f"#define {k} {_c_string(v)}\n" for k, v in config.items()))
         out = tmp / "loader.so"
-        _compile(facts["compiler"], LOADER_SOURCE, out, ["-shared", "-fPIC", f"-I{tmp}",
-                 f"-I{facts['include']}", "-ldl", "-lpthread"])
+        sources = [p for p in LOADER_SOURCES if p.suffix == ".c"]
+        _compile(facts["compiler"], sources, out, ["-shared", "-fPIC", f"-I{tmp}",
+                 f"-I{LOADER_SOURCE.parent}", "-ldl", "-lpthread"])
         return out.read_bytes()
 
 
@@ -130,17 +121,17 @@ def compile_host(out: Path) -> Path:
     if not compiler:
         from stretcher_fmi.errors import SimulationError
         raise SimulationError("no C compiler (cc) on PATH to build the native test host", call="build")
-    _compile(compiler, HOST_SOURCE, Path(out), ["-ldl"])
+    _compile(compiler, [HOST_SOURCE], Path(out), ["-ldl"])
     return Path(out)
 
 
-def _compile(compiler: str, source: Path, out: Path, flags: list[str]) -> None:
+def _compile(compiler: str, sources: list[Path], out: Path, flags: list[str]) -> None:
     from stretcher_fmi.errors import SimulationError
-    cmd = [compiler, "-O2", "-Wall", "-Werror", f"-I{_fmi_headers()}", "-o", str(out), str(source), *flags]
+    cmd = [compiler, "-O2", "-Wall", "-Werror", f"-I{_fmi_headers()}", "-o", str(out), *map(str, sources), *flags]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         first = (proc.stderr.strip().splitlines() or ["no message"])[0]
-        raise SimulationError(f"compiling {source.name} failed: {first}", call="build")
+        raise SimulationError(f"compiling {sources[0].name} failed: {first}", call="build")
 
 
 def clean_env() -> dict[str, str]:
@@ -205,20 +196,20 @@ def check_host(fmu: Path) -> tuple[bool, str]:
     if f"binaries/linux64/{PYTHONFMU_LIB}" not in names:
         why = host_facts()["missing"] or "the FMU was built by an older stretcher-fmi"
         return False, (f"no: {Path(fmu).name} has no native loader ({why}); it loads in Python "
-                       f"hosts only, or with LD_PRELOAD=libpython, PYTHONHOME and PYTHONPATH set "
-                       f"(fmus/README.md)")
-    facts = host_facts()
-    where = f"Python {facts['full_version']} ({facts['abi']}) from {facts['home']}, numpy from {facts['numpy_path']}"
-    if not facts["compiler"]:
-        return True, f"probably: {Path(fmu).name} carries a native loader for {where} (not run: no C compiler)"
+                       f"hosts only (fmus/README.md)")
+    if not host_facts()["compiler"]:
+        return True, (f"probably: {Path(fmu).name} carries a native loader for CPython {SERVED_TEXT} "
+                      f"with numpy (not run: no C compiler)")
     from fmpy import extract
     with tempfile.TemporaryDirectory(prefix="sfmi_check_") as tmp:
         host = compile_host(Path(tmp) / "native_host")
         unzipped = Path(extract(str(fmu), os.path.join(tmp, "fmu")))
         proc = run_native(host, unzipped, (unzipped / "resources").as_uri(), steps=10)
     if proc.returncode == 0:
+        used = next((line.split("] ", 1)[1] for line in proc.stderr.splitlines()
+                     if "] Python " in line and " from " in line), "the Python it found")
         return True, (f"yes: a native FMI host with a clean environment (no LD_PRELOAD, PYTHONHOME, "
                       f"PYTHONPATH) loaded, stepped and freed {Path(fmu).name} and exited 0; "
-                      f"it uses {where}")
+                      f"it used {used}")
     said = " | ".join(line for line in proc.stderr.strip().splitlines()[-3:]) or f"exit code {proc.returncode}"
     return False, f"no: a native FMI host failed on {Path(fmu).name} (exit {proc.returncode}): {said}"
