@@ -3,8 +3,9 @@
 - a C host (orchestrator/cosim/native_host.c, compiled here with the machine's C compiler)
   in a clean environment (PATH=/usr/bin:/bin, no LD_PRELOAD / PYTHONHOME / PYTHONPATH) loads
   every FMU with each legal file-URI form, steps, terminates, frees and exits normally, 40
-  processes in a row; nothing is written into resources/; bad URIs and a Python that cannot
-  start come back as a NULL instance with a message, never a crash;
+  processes in a row; nothing is written into resources/; bad URIs come back as a NULL
+  instance with a message, never a crash (a Python that is missing, unsuitable or cannot
+  start, and other machines' Pythons: tests/test_native_portable.py);
 - ecos (ecospy's C++ engine) runs the exported .ssp as its native command-line tool in a
   clean environment (in-process within 0.5 % of our Jacobi: tests/test_system_runs.py);
 - `stretcher-fmi build --check-host`;
@@ -98,19 +99,6 @@ def test_a_bad_resource_location_is_refused_with_a_message(fmu_paths, host, tmp_
     proc = run_native(host, d, uri)
     assert proc.returncode == 5, proc.stderr  # fmi2Instantiate returned NULL: no crash
     assert says in proc.stderr and "fmi2Instantiate returned NULL" in proc.stderr
-
-
-@pytest.mark.slow
-def test_a_python_that_cannot_start_is_a_message_not_the_end_of_the_host(fmu_paths, host, tmp_path):
-    # Py_Initialize would exit the host process; the loader reports and returns NULL
-    d = _unzip(fmu_paths["Occupant"], tmp_path / "occ")
-    md = ET.parse(d / "modelDescription.xml").getroot()
-    cmd = [str(host), str(d / "binaries/linux64/Occupant.so"), md.get("guid"),
-           (d / "resources").as_uri(), "1", "0.001"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60,
-                          env=dict(clean_env(), PYTHONHOME="/nonexistent"))
-    assert proc.returncode == 5, proc.stderr
-    assert "did not start" in proc.stderr and "/nonexistent" in proc.stderr
 
 
 @pytest.mark.slow
