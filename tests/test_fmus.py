@@ -122,6 +122,47 @@ def open_host(fmus, name, instance="inst"):
     return Host(fmus[name], instance)
 
 
+def _fmutool_check(fmus: list[Path]) -> dict[Path, list[str]]:
+    """fmu-manipulation-toolbox's `fmutool -input X -check` on each FMU (run side by side):
+    the lines it reports above INFO, or the exit code and its last line when it fails."""
+    jobs = {fmu: subprocess.Popen([sys.executable, "-m", "fmu_manipulation_toolbox", "-input", str(fmu), "-check"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for fmu in fmus}
+    found = {}
+    for fmu, job in jobs.items():
+        out, _ = job.communicate(timeout=300)
+        lines = out.splitlines()
+        found[fmu] = [line for line in lines if not line.startswith("INFO ")]
+        if job.returncode != 0 or not any("seems to be compliant with FMI-2.0" in line for line in lines) \
+                or not any("No semantic error" in line for line in lines):
+            found[fmu].append(f"exit {job.returncode}: {lines[-1] if lines else 'no output'}")
+    return found
+
+
+def test_fmutool_check_finds_nothing_in_any_fmu(fmus):
+    """The same FMUs through an independent checker (schema and FMI 2.0 semantics)."""
+    found = _fmutool_check([fmus[name] for name in ALL])
+    assert all(lines == [] for lines in found.values()), {f.name: l for f, l in found.items() if l}
+
+
+def test_fmutool_check_reports_a_broken_model_description(fmus, tmp_path):
+    """What the check above would see: a parameter declared continuous, and an output missing
+    from ModelStructure."""
+    import re
+    import zipfile
+    bad = tmp_path / "Damped.fmu"
+    with zipfile.ZipFile(fmus["Damped"]) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                text = re.sub(r'(name="ky"[^>]*?)variability="fixed"', r'\1variability="continuous"', data.decode())
+                text = re.sub(r'<Unknown index="\d+"[^>]*/>', "", text, count=1)
+                data = text.encode()
+            zout.writestr(info, data)
+    lines = _fmutool_check([bad])[bad]
+    assert any("Variable 'ky': causality='parameter' and variability='continuous'" in line for line in lines), lines
+    assert any("is not listed in" in line for line in lines), lines
+
+
 # ---- modelDescription -------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ALL)
 def test_model_description_is_valid_and_complete(fmus, name):

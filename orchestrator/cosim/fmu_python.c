@@ -10,10 +10,12 @@ The interpreter is searched in this order; the first suitable one is taken:
 Suitable = a CPython whose minor version this FMU serves (SFMI_PY_SERVED), a shared build
 (its libpython file exists) and numpy importable. Each candidate is asked once, by running
 it (`-E -c`, no PYTHON* variables, the working folder not on sys.path): it prints its
-version, libpython, home (sys.base_prefix) and the folder numpy is imported from. Running it
-is the one way that is right for venvs, conda, distribution layouts and user site-packages
-alike, and it proves numpy imports there; it costs one child process per candidate, once per
-host process.
+version, libpython, home (sys.base_prefix) and the folder numpy would be imported from
+(importlib's find_spec: found, not imported, since the import costs 0.1-0.3 s and happens in
+the started interpreter anyway). Running it is the one way that is right for venvs, conda,
+distribution layouts and user site-packages alike; it costs one child process per candidate
+(about 50 ms), once per host process. A numpy that is found but does not import is reported
+after the start (no other candidate is tried then: one process holds one interpreter).
 
 The chosen libpython is loaded RTLD_GLOBAL and started with PYTHONHOME = its home, PYTHONPATH
 = the numpy folder and PYTHONDONTWRITEBYTECODE = 1 set for the start only (the host's own
@@ -44,7 +46,7 @@ host's logger naming what to install, and the caller returns NULL from fmi2Insta
 extern char** environ;
 
 typedef struct { int type; const char* func; const char* err_msg; int exitcode; } Status;
-typedef struct { char exe[1024], version[16], libpython[1024], home[2048], numpy[1024], numpy_version[64]; } Candidate;
+typedef struct { char exe[1024], version[16], libpython[1024], home[2048], numpy[1024]; } Candidate;
 
 #define INSTALL "install CPython " SFMI_PY_SERVED_TEXT " (a shared build) with numpy and put it first on " \
                 "PATH, or name its python in STRETCHER_FMI_PYTHON"
@@ -57,13 +59,10 @@ static const char PROBE[] =
     "lib = os.path.join(sysconfig.get_config_var('LIBDIR') or '', sysconfig.get_config_var('INSTSONAME') or '')\n"
     "print(lib if sysconfig.get_config_var('Py_ENABLE_SHARED') and os.path.isfile(lib) else '')\n"
     "print(sys.base_prefix if sys.base_prefix == sys.base_exec_prefix else sys.base_prefix + ':' + sys.base_exec_prefix)\n"
-    "try:\n"
-    "    import numpy\n"
-    "    print(os.path.dirname(os.path.dirname(os.path.abspath(numpy.__file__))))\n"
-    "    print(numpy.__version__)\n"
-    "except Exception as e:\n"
-    "    print('')\n"
-    "    print(('%s: %s' % (type(e).__name__, e)).replace('\\n', ' ')[:60])\n";
+    "import importlib.util\n"
+    "spec = importlib.util.find_spec('numpy')\n"
+    "print(os.path.dirname(os.path.dirname(os.path.abspath(spec.origin))) if spec and spec.origin else '')\n"
+    "print('found' if spec and spec.origin else \"No module named 'numpy'\")\n";
 
 static int served(const char* version)
 {
@@ -136,13 +135,12 @@ static int probe(Candidate* c, char* why, size_t size)
         return 0;
     }
     if (!field[3][0]) {
-        snprintf(why, size, "%s: Python %s has no numpy (%s)", c->exe, c->version, field[4]);
+        snprintf(why, size, "%s: Python %s has no numpy", c->exe, c->version);
         return 0;
     }
     snprintf(c->libpython, sizeof c->libpython, "%s", field[1]);
     snprintf(c->home, sizeof c->home, "%s", field[2]);
     snprintf(c->numpy, sizeof c->numpy, "%s", field[3]);
-    snprintf(c->numpy_version, sizeof c->numpy_version, "%s", field[4]);
     return 1;
 }
 
@@ -270,6 +268,7 @@ int sfmi_start_python(const fmi2CallbackFunctions* cb, fmi2String instance, int 
     SYM(void*, PyImport_ImportModule, (const char*)) SYM(void, PyErr_Fetch, (void**, void**, void**))
     SYM(void*, PyObject_Str, (void*)) SYM(const char*, PyUnicode_AsUTF8, (void*))
     SYM(void, Py_DecRef, (void*)) SYM(void, PyErr_Clear, (void))
+    SYM(void*, PyObject_GetAttrString, (void*, const char*))
     static _Alignas(64) unsigned char config[16384];  /* larger than any PyConfig */
     memset(config, 0, sizeof config);
     PyConfig_InitPythonConfig(config);
@@ -302,10 +301,15 @@ int sfmi_start_python(const fmi2CallbackFunctions* cb, fmi2String instance, int 
         PyEval_SaveThread();
         return 0;
     }
+    if (logging_on) {
+        void* version = PyObject_GetAttrString(numpy, "__version__");
+        const char* text = version ? PyUnicode_AsUTF8(version) : NULL;
+        sfmi_log(cb, instance, fmi2OK, "Python %s from %s (home %s, numpy %s from %s)", c.version,
+                 c.exe, c.home, text ? text : "?", c.numpy);
+        if (version) Py_DecRef(version);
+        PyErr_Clear();
+    }
     Py_DecRef(numpy);
     PyEval_SaveThread();  /* release the GIL: pythonfmu takes it per call, from any thread */
-    if (logging_on)
-        sfmi_log(cb, instance, fmi2OK, "Python %s from %s (home %s, numpy %s from %s)", c.version,
-                 c.exe, c.home, c.numpy_version, c.numpy);
     return 1;
 }
