@@ -53,7 +53,8 @@ def test_wheel_holds_every_package_and_the_default_system(installed):
     assert (system / "stretcher.ssd").is_file()
     assert sorted(p.name for p in (system / "resources").glob("*.ssv")) == \
         ["Isolator.ssv", "Occupant.ssv", "Road.ssv", "Vehicle.ssv"]
-    assert (installed / "orchestrator" / "cosim" / "fmu_loader.c").is_file()  # the native loader
+    for source in ("fmu_loader.c", "fmu_python.c", "fmu_loader.h"):  # the native loader
+        assert (installed / "orchestrator" / "cosim" / source).is_file(), source
     scripts = sorted(p.name for p in (installed / "stretcher_fmi_fmus").glob("*/sfmi_*.py"))
     assert scripts == sorted(p.name for p in (ROOT / "fmus").glob("*/sfmi_*.py"))
 
