@@ -17,11 +17,12 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cosim.native_loader import SERVED_TEXT, SERVED_VERSIONS, compile_host
+from orchestrator.cosim.native_loader import SERVED_TEXT, SERVED_VERSIONS, compile_host, host_facts
 
 G = 9.81
 STATIC_LOAD = (40.0 + 75.0) * G / 4  # N per mount: default deck + patient, equal split
 THIS = f"{sys.version_info.major}.{sys.version_info.minor}"
+BUILT_WITH = host_facts()["executable"]  # the interpreter the loader records
 STEPS, H = 50, 0.002
 
 
@@ -87,7 +88,7 @@ def _run_hidden(host: Path, fmu_dir: Path, guid: str, args: list[str], path: str
     binary = fmu_dir / "binaries" / "linux64" / f"{ident}.so"
     mounts = " && ".join(f"mount --bind {empty} {folder}" for folder in _hidden())
     env_args = " ".join(f"{k}={v}" for k, v in {"PATH": path, **(extra_env or {})}.items())
-    script = (f"{mounts} && if [ -e {sys.executable} ] || [ -n \"$(ls -A {sys.base_prefix})\" ]; "
+    script = (f"{mounts} && if [ -e {BUILT_WITH} ] || [ -n \"$(ls -A {sys.base_prefix})\" ]; "
               f"then echo 'the building interpreter is still visible' >&2; exit 97; fi; "
               f"exec env -i {env_args} {host} {binary} {guid} {(fmu_dir / 'resources').as_uri()} "
               f"{STEPS} {H} {' '.join(args)}")
@@ -140,7 +141,7 @@ def test_no_suitable_python_is_one_line_and_a_clean_exit(fmu_paths, host, other_
     empty_path.mkdir()
     cases = [
         (str(empty_path), {}, "no suitable Python for this FMU (none on PATH, and the one it was built "
-                              f"with ({sys.executable}) is gone)"),
+                              f"with ({BUILT_WITH}) is gone)"),
         (f"{bare / 'bin'}:{empty_path}", {}, f"{bare / 'bin' / 'python3'}: Python {minor} has no numpy"),
         (str(empty_path), {"STRETCHER_FMI_PYTHON": str(bare)},
          f"STRETCHER_FMI_PYTHON names no suitable Python ({bare / 'bin' / 'python3'}: Python {minor} has no numpy"),

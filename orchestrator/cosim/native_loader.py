@@ -45,7 +45,7 @@ def host_facts() -> dict:
     facts = {
         "version": f"{sys.version_info.major}.{sys.version_info.minor}",
         "full_version": sys.version.split()[0],
-        "executable": sys.executable,
+        "executable": _building_python(),
         "served": " ".join(SERVED_VERSIONS),
         "compiler": _compiler() or "",
     }
@@ -56,6 +56,20 @@ def host_facts() -> dict:
         missing.append("no C compiler (cc) on PATH")
     facts["missing"] = "; ".join(missing)
     return facts
+
+
+def _building_python() -> str:
+    """This interpreter as the loader records it: ``<prefix>/bin/python3.X`` when that is
+    this interpreter (``python`` and ``python3`` of one venv are one interpreter and one cache
+    key), else ``sys.executable``."""
+    import sys
+    canonical = Path(sys.prefix) / "bin" / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    try:
+        if canonical.is_file() and os.path.samefile(canonical, sys.executable):
+            return str(canonical)
+    except OSError:
+        pass
+    return sys.executable
 
 
 def _compiler() -> str | None:
