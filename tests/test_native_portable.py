@@ -172,11 +172,13 @@ def test_a_version_it_does_not_serve_and_a_python_that_cannot_start(fmu_paths, h
     cmd = [str(host), str(binary), guid, (d / "resources").as_uri(), "1", "0.001"]
     old = tmp_path / "old"
     old.mkdir()
-    fake = _fake_python(old, ["3.9"])
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60,
-                          env={"PATH": "/usr/bin:/bin", "STRETCHER_FMI_PYTHON": str(fake)})
-    assert proc.returncode == 5, proc.stderr
-    assert f"{fake}: Python 3.9 (this FMU serves {SERVED_TEXT})" in proc.stderr
+    # what the probe prints for a 3.9, a free-threaded 3.13 and a PyPy
+    for answer in ("3.9", "3.13t", "pypy 3.10"):
+        fake = _fake_python(old, [answer])
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60,
+                              env={"PATH": "/usr/bin:/bin", "STRETCHER_FMI_PYTHON": str(fake)})
+        assert proc.returncode == 5, proc.stderr
+        assert f"{fake}: Python {answer} (this FMU serves {SERVED_TEXT})" in proc.stderr
     # a Python whose home has no standard library: Py_Initialize would end the host process
     import sysconfig
     libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")

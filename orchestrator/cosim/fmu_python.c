@@ -7,7 +7,8 @@ The interpreter is searched in this order; the first suitable one is taken:
      never silently replaced by another.
   2. the interpreter that built the FMU (recorded path), if it still exists;
   3. python3, then python3.13 ... python3.10, each looked up through PATH in order.
-Suitable = a CPython whose minor version this FMU serves (SFMI_PY_SERVED), a shared build
+Suitable = a CPython whose minor version this FMU serves (SFMI_PY_SERVED; not a free-threaded
+"3.13t" build, whose object header differs, nor another implementation), a shared build
 (its libpython file exists) and numpy importable. Each candidate is asked once, by running
 it (`-E -c`, no PYTHON* variables, the working folder not on sys.path): it prints its
 version, libpython, home (sys.base_prefix) and the folder numpy would be imported from
@@ -52,10 +53,12 @@ typedef struct { char exe[1024], version[16], libpython[1024], home[2048], numpy
                 "PATH, or name its python in STRETCHER_FMI_PYTHON"
 
 static const char PROBE[] =
-    "import sys\n"
-    "sys.stdout.write('%d.%d\\n' % sys.version_info[:2]); sys.stdout.flush()\n"
-    "import os, sysconfig\n"
+    "import os, sys\n"
     "sys.path = [p for p in sys.path if p and os.path.abspath(p) != os.getcwd()]\n"
+    "import sysconfig\n"
+    "impl = getattr(getattr(sys, 'implementation', None), 'name', 'cpython')\n"
+    "v = '%d.%d' % sys.version_info[:2] + ('t' if sysconfig.get_config_var('Py_GIL_DISABLED') else '')\n"
+    "sys.stdout.write((v if impl == 'cpython' else impl + ' ' + v) + '\\n'); sys.stdout.flush()\n"
     "lib = os.path.join(sysconfig.get_config_var('LIBDIR') or '', sysconfig.get_config_var('INSTSONAME') or '')\n"
     "print(lib if sysconfig.get_config_var('Py_ENABLE_SHARED') and os.path.isfile(lib) else '')\n"
     "print(sys.base_prefix if sys.base_prefix == sys.base_exec_prefix else sys.base_prefix + ':' + sys.base_exec_prefix)\n"
@@ -66,8 +69,8 @@ static const char PROBE[] =
 
 static int served(const char* version)
 {
-    char list[] = SFMI_PY_SERVED;
-    for (char* v = strtok(list, " "); v; v = strtok(NULL, " "))
+    char list[] = SFMI_PY_SERVED, *rest;
+    for (char* v = strtok_r(list, " ", &rest); v; v = strtok_r(NULL, " ", &rest))
         if (strcmp(v, version) == 0) return 1;
     return 0;
 }
