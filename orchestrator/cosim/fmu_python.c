@@ -15,7 +15,7 @@ version, libpython, home (sys.base_prefix) and the folder numpy would be importe
 (importlib's find_spec: found, not imported, since the import costs 0.1-0.3 s and happens in
 the started interpreter anyway). Running it is the one way that is right for venvs, conda,
 distribution layouts and user site-packages alike; it costs one child process per candidate
-(about 50 ms), once per host process. A numpy that is found but does not import is reported
+(about 0.1 s), once per host process. A numpy that is found but does not import is reported
 after the start (no other candidate is tried then: one process holds one interpreter).
 
 The chosen libpython is loaded RTLD_GLOBAL and started with PYTHONHOME = its home, PYTHONPATH
