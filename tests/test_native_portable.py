@@ -17,12 +17,13 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cosim.native_loader import SERVED_TEXT, SERVED_VERSIONS, compile_host, host_facts
+from orchestrator.cosim.native_loader import SERVED_VERSIONS, compile_host, host_facts, served_text
 
 G = 9.81
 STATIC_LOAD = (40.0 + 75.0) * G / 4  # N per mount: default deck + patient, equal split
 THIS = f"{sys.version_info.major}.{sys.version_info.minor}"
 BUILT_WITH = host_facts()["executable"]  # the interpreter the loader records
+SERVED_TEXT = served_text()
 STEPS, H = 50, 0.002
 
 

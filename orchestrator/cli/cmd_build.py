@@ -31,7 +31,7 @@ def main(args) -> int:
         prune_cache,
         validate,
     )
-    from ..cosim.native_loader import SERVED_TEXT, check_host, host_facts
+    from ..cosim.native_loader import check_host, host_facts, served_text
     if args.check_host:  # the cached Occupant (built if missing) stands for every FMU
         ok, line = check_host(ensure_fmus(names=["Occupant"])["Occupant"])
         print(f"native FMI host: {line}")
@@ -54,7 +54,7 @@ def main(args) -> int:
     facts = host_facts()
     print("native FMI hosts: " + (f"not on this machine ({facts['missing']}); the FMUs load in Python hosts"
                                   if facts["missing"] else
-                                  f"loader for CPython {SERVED_TEXT} with numpy (found at load time; built with "
+                                  f"loader for CPython {served_text()} with numpy (found at load time; built with "
                                   f"{facts['executable']}; check: stretcher-fmi build --check-host)"))
     if bad:
         raise SimulationError(f"{bad} FMU(s) failed validation", call="build")

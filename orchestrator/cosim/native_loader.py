@@ -6,7 +6,7 @@ machine's C compiler, no Python headers) in its place as ``binaries/linux64/<id>
 keeps pythonfmu's binary beside it as ``libpythonfmu-export.so``. At the first
 fmi2Instantiate the loader finds a Python (``STRETCHER_FMI_PYTHON``, else the interpreter
 that built the FMU if it still exists, else ``python3`` / ``python3.1x`` on PATH) of one of
-the minor versions in ``SERVED_VERSIONS`` with numpy, and starts it. Without a C compiler
+the minor versions in ``SERVED_VERSIONS`` (or the building one) with numpy, and starts it. Without a C compiler
 the FMUs are built as before and load in Python hosts only; ``check_host`` says which.
 
 The facts recorded (``host_facts``) go into the FMU cache key, so another building Python
@@ -29,8 +29,16 @@ HOST_SOURCE = Path(__file__).with_name("native_host.c")
 PYTHONFMU_LIB = "libpythonfmu-export.so"  # pythonfmu's binary, renamed (its SONAME)
 # CPython minor versions pythonfmu 0.7's one linux64 binary was run with through the native
 # host (load, step, free; tests/test_native_portable.py): a host with another version is told so.
+# The building version is served as well (a newer CPython builds FMUs that serve it).
 SERVED_VERSIONS = ("3.10", "3.11", "3.12", "3.13")
-SERVED_TEXT = f"{SERVED_VERSIONS[0]}\u2013{SERVED_VERSIONS[-1]}"
+
+
+def served_text() -> str:
+    """The minor versions an FMU built here serves, as the loader's messages say them."""
+    import sys
+    this = f"{sys.version_info.major}.{sys.version_info.minor}"
+    text = f"{SERVED_VERSIONS[0]}\u2013{SERVED_VERSIONS[-1]}"
+    return text if this in SERVED_VERSIONS else f"{text} and {this}"
 
 
 def host_facts() -> dict:
@@ -46,7 +54,7 @@ def host_facts() -> dict:
         "version": f"{sys.version_info.major}.{sys.version_info.minor}",
         "full_version": sys.version.split()[0],
         "executable": _building_python(),
-        "served": " ".join(SERVED_VERSIONS),
+        "served": " ".join(dict.fromkeys(SERVED_VERSIONS + (f"{sys.version_info.major}.{sys.version_info.minor}",))),
         "compiler": _compiler() or "",
     }
     missing = []
@@ -107,7 +115,7 @@ def loader_binary() -> bytes | None:
     facts = host_facts()
     if facts["missing"]:
         return None
-    config = {"SFMI_PY_SERVED": facts["served"], "SFMI_PY_SERVED_TEXT": SERVED_TEXT,
+    config = {"SFMI_PY_SERVED": facts["served"], "SFMI_PY_SERVED_TEXT": served_text(),
               "SFMI_PY_BUILT_WITH": facts["executable"], "SFMI_PYTHONFMU_LIB": PYTHONFMU_LIB}
     with tempfile.TemporaryDirectory(prefix="sfmi_loader_") as tmp:
         tmp = Path(tmp)
@@ -212,7 +220,7 @@ def check_host(fmu: Path) -> tuple[bool, str]:
         return False, (f"no: {Path(fmu).name} has no native loader ({why}); it loads in Python "
                        f"hosts only (fmus/README.md)")
     if not host_facts()["compiler"]:
-        return True, (f"probably: {Path(fmu).name} carries a native loader for CPython {SERVED_TEXT} "
+        return True, (f"probably: {Path(fmu).name} carries a native loader for CPython {served_text()} "
                       f"with numpy (not run: no C compiler)")
     from fmpy import extract
     with tempfile.TemporaryDirectory(prefix="sfmi_check_") as tmp:
