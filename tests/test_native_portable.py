@@ -167,27 +167,39 @@ def _fake_python(where: Path, lines: list[str]) -> Path:
 
 
 @pytest.mark.slow
-def test_a_version_it_does_not_serve_and_a_python_that_cannot_start(fmu_paths, host, tmp_path):
+def test_each_unsuitable_python_is_named_and_the_host_goes_on(fmu_paths, host, tmp_path):
+    import sysconfig
     d, vrs, guid = _unzip(fmu_paths["Damped"], tmp_path / "Damped")
     binary = d / "binaries" / "linux64" / "Damped.so"
     cmd = [str(host), str(binary), guid, (d / "resources").as_uri(), "1", "0.001"]
-    old = tmp_path / "old"
-    old.mkdir()
-    # what the probe prints for a 3.9, a free-threaded 3.13 and a PyPy
-    for answer in ("3.9", "3.13t", "pypy 3.10"):
-        fake = _fake_python(old, [answer])
+    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    home = os.path.realpath(sys.base_prefix)
+    broken_numpy = tmp_path / "site"
+    (broken_numpy / "numpy").mkdir(parents=True)
+    (broken_numpy / "numpy" / "__init__.py").write_text("raise ImportError('this numpy is broken')\n")
+    # what the probe answers (version; libpython; home; numpy's folder; found) -> the line
+    cases = [
+        (["3.9"], "Python 3.9 (this FMU serves {served})"),
+        (["3.13t"], "Python 3.13t (this FMU serves {served})"),
+        (["pypy 3.10"], "Python pypy 3.10 (this FMU serves {served})"),
+        ([THIS, "", home, str(broken_numpy), "found"], f"Python {THIS} is not a shared build"),
+        # a home without a standard library: Py_Initialize would end the host process
+        ([THIS, str(libpython), "/nonexistent", str(broken_numpy), "found"],
+         f"Python {THIS} ({{fake}}) did not start with home /nonexistent"),
+    ]
+    for k, (answer, says) in enumerate(cases):
+        where = tmp_path / f"py{k}"
+        where.mkdir()
+        fake = _fake_python(where, answer)
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60,
                               env={"PATH": "/usr/bin:/bin", "STRETCHER_FMI_PYTHON": str(fake)})
-        assert proc.returncode == 5, proc.stderr
-        assert f"{fake}: Python {answer} (this FMU serves {SERVED_TEXT})" in proc.stderr
-    # a Python whose home has no standard library: Py_Initialize would end the host process
-    import sysconfig
-    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-    broken = tmp_path / "broken"
-    broken.mkdir()
-    fake = _fake_python(broken, [THIS, str(libpython), "/nonexistent", str(tmp_path), "2.0"])
+        assert proc.returncode == 5, proc.stderr  # fmi2Instantiate returned NULL, no crash
+        logged = [line for line in proc.stderr.splitlines() if line.startswith("[native status=3")]
+        assert len(logged) == 1 and says.format(served=SERVED_TEXT, fake=fake) in logged[0], proc.stderr
+    # a numpy that is found but does not import: the interpreter starts, then says why
+    fake = _fake_python(tmp_path, [THIS, str(libpython), home, str(broken_numpy), "found"])
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60,
                           env={"PATH": "/usr/bin:/bin", "STRETCHER_FMI_PYTHON": str(fake)})
     assert proc.returncode == 5, proc.stderr
-    assert f"Python {THIS} ({fake}) did not start with home /nonexistent" in proc.stderr
-
+    assert (f"Python {THIS} ({fake}) started but cannot import numpy from {broken_numpy} (this numpy is "
+            "broken)") in proc.stderr
