@@ -75,7 +75,7 @@ def _hidden() -> list[str]:
     """The building interpreter's folders: its venv and the installation behind it."""
     folders = {os.path.realpath(sys.prefix), os.path.realpath(sys.base_prefix)}
     assert "/usr" not in folders and "/" not in folders, "the test interpreter must not be the system Python"
-    return sorted(folders)
+    return sorted(folders, key=len, reverse=True)  # a venv inside the installation first
 
 
 def _run_hidden(host: Path, fmu_dir: Path, guid: str, args: list[str], path: str,
