@@ -22,9 +22,13 @@ def register(sub) -> None:
                     "Wk-weighted r.m.s. of floor, deck and pelvis vertical acceleration with "
                     "each master's difference to ours under Jacobi (the others also step "
                     "Jacobi-like). Each other master runs in a child process. Nothing is "
-                    "written to disk.")
+                    "left on disk: the export and the samples live in private temporary "
+                    "folders, removed at the end.")
     add_scenario_arguments(p)
-    p.set_defaults(duration=None)
+    for action in p._actions:  # the other masters are slower than ours: a shorter default
+        if action.dest == "duration":
+            action.help = (f"simulated time in s (default {DEFAULT_DURATION:g}, or the "
+                           f"DefaultExperiment of --system)")
     p.add_argument("--with", dest="masters", default=None, metavar="M1,M2",
                    help=f"the other masters, comma-separated, of {ALL_MASTERS} (default: each of "
                         f"them installed here, fmpy always; pip install \"stretcher-fmi[crosscheck]\" "
