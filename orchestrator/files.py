@@ -64,8 +64,10 @@ def write_figure(path: Path, fig) -> Path:
         with open(p, "wb") as fh:
             fig.savefig(fh, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
     out = atomic_write(path, write)
-    import matplotlib.pyplot as plt
-    plt.close(fig)
+    import sys
+    plt = sys.modules.get("matplotlib.pyplot")  # a figure made without pyplot: nothing to close
+    if plt is not None:
+        plt.close(fig)
     return out
 
 

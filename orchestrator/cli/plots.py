@@ -1,9 +1,15 @@
-"""Plots of runs and comparisons (matplotlib imported inside each function, Agg backend).
+"""Plots of runs and comparisons (matplotlib imported inside each function, drawn by Agg
+without pyplot: figstyle.figure).
 
 Each ``*_figure`` function returns the Figure (tests read its axes); the writer beside it
-saves and closes it. Every plot answers one question at a glance: curves differ in style as
+saves it. Every plot answers one question at a glance: curves differ in style as
 well as colour, reference lines are in the legend, axis limits follow the content and log
 axes carry 1-2-5 labels where they span less than three decades.
+
+What a figure cannot show at its resolution is not drawn: a curve over a whole drive keeps,
+per pixel column, its smallest and largest sample (`min_max_columns`), so every peak stays
+where it was. The spectra and the causal weighting are computed with numpy alone (importing
+scipy.signal costs more than both plots of a run).
 """
 from __future__ import annotations
 
@@ -13,22 +19,92 @@ from pathlib import Path
 import numpy as np
 
 from ..studies.figstyle import (  # noqa: F401  (re-exported: the commands draw with them)
-    MARKERS, PSD_EDGE_DB, PSD_RANGE, STYLES, WK_BAND, WK_SENSITIVE, content_edge, log_ticks,
-    psd_axes)
-from ..studies.figstyle import pyplot as _plt
+    MARKERS, PSD_EDGE_DB, PSD_RANGE, STYLES, WK_BAND, WK_SENSITIVE, content_edge, figure,
+    log_ticks, margins, psd_axes)
+from ..studies.figstyle import pyplot as _plt  # noqa: F401  (the commands' own figures)
 
 ROUND_OFF_PSD = 1e-20        # (m/s²)²/Hz: below this a PSD is round-off, not motion
 WINDOW_S = 5.0               # readable time window of the time histories
 TAU_S = 1.0                  # running r.m.s. integration time (ISO 2631-1 6.3.1)
+DPI = 110                    # files.write_figure's resolution
+# pixel columns a curve over the whole drive gets at most (the 10 in wide run figure has
+# about 950 at DPI): two samples per column, its minimum and maximum
+COLUMNS = 1000
+# the record continued by its first value this long before it is weighted causally: the
+# weighting's slowest mode (the 0.4 Hz high-pass, Q = 1/√2) decays e^-35 in that time
+CAUSAL_PAD_S = 20.0
 
 
 def _psd(x, fs):
     """Welch PSD, segments of 8 s (0.125 Hz) but at most a quarter of the record, at least
-    2 s: a 10 s run averages seven overlapping segments instead of showing one periodogram."""
-    from scipy.signal import welch
+    2 s: a 10 s run averages seven overlapping segments instead of showing one periodogram.
+    scipy.signal.welch's defaults (periodic Hann window, half overlap, each segment's mean
+    removed, one-sided density), computed with numpy."""
+    x = np.asarray(x, dtype=float)
     seconds = min(8.0, max(2.0, len(x) / fs / 4.0))
     nper = int(min(len(x), max(256, fs * seconds)))
-    return welch(x, fs=fs, nperseg=nper)
+    step = nper - nper // 2
+    seg = np.lib.stride_tricks.sliding_window_view(x, nper)[::step]
+    win = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nper) / nper)
+    spec = np.fft.rfft((seg - seg.mean(axis=1, keepdims=True)) * win, n=nper, axis=1)
+    p = (spec.real ** 2 + spec.imag ** 2).mean(axis=0) / (fs * float(win @ win))
+    p[1:nper // 2 + (nper % 2)] *= 2.0  # one-sided: every bin but DC and (even) Nyquist
+    return np.fft.rfftfreq(nper, 1.0 / fs), p
+
+
+def causal_weighting(x, fs: float, weighting: str) -> np.ndarray:
+    """x weighted as an instrument filters it, causally and from rest at its first value (no
+    wrap-around of the record's end into its start): the analog weighting applied by FFT to
+    the record continued by CAUSAL_PAD_S of x[0], into which the circular convolution wraps."""
+    from stretcher_fmi.comfort.weighting import apply_weighting
+    x = np.asarray(x, dtype=float)
+    n = _fast_length(len(x) + int(round(CAUSAL_PAD_S * fs)))
+    return apply_weighting(np.concatenate([x, np.full(n - len(x), x[0])]), fs, weighting)[:len(x)]
+
+
+def _fast_length(n: int) -> int:
+    """The smallest length ≥ n with no prime factor above 5 (a fast FFT)."""
+    best, p5 = 2 * n, 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            p = p35
+            while p < n:
+                p *= 2
+            best = min(best, p)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
+def _summary_aw(result, where: str, axis: str, x, fs: float, weighting: str) -> float:
+    """a_w of signal x as the run summary has it (the same column, the same weighting), or
+    computed where the summary lacks it."""
+    value = result.summary.get(where, {}).get(f"aw_{axis}") if result.summary else None
+    if isinstance(value, (int, float)) and math.isfinite(value):
+        return float(value)
+    from stretcher_fmi.comfort.metrics import rms
+    from stretcher_fmi.comfort.weighting import apply_weighting
+    return rms(apply_weighting(x, fs, weighting))
+
+
+def min_max_columns(t, y, columns: int = COLUMNS):
+    """(t, y) cut to the smallest and the largest sample of each of `columns` blocks, in
+    their time order: drawn at the figure's resolution, the same curve (every peak kept)
+    from two samples per pixel column. A short record is returned as it is."""
+    n = len(t)
+    k = n // columns
+    if k < 3:
+        return t, y
+    m = n // k * k
+    blocks = np.asarray(y[:m]).reshape(-1, k)
+    lo, hi = blocks.argmin(axis=1), blocks.argmax(axis=1)
+    base = np.arange(len(blocks)) * k
+    idx = np.empty(2 * len(blocks) + n - m, dtype=np.intp)
+    idx[:2 * len(blocks):2] = base + np.minimum(lo, hi)
+    idx[1:2 * len(blocks):2] = base + np.maximum(lo, hi)
+    idx[2 * len(blocks):] = np.arange(m, n)
+    return t[idx], y[idx]
 
 
 def _fs(result) -> float:
@@ -109,17 +185,16 @@ def limiter_clearance_mm(system, params: dict) -> float | None:
 def time_histories_figure(result, clearance_mm: float | None = None):
     """Top: 5 s of floor, deck and pelvis acceleration around the deck's worst second.
     Then over the whole drive: the Wk-weighted running r.m.s. (τ = 1 s) of the three (weighted
-    by the causal filter, as an instrument would: no wrap-around of the record's end into
-    its start; the a_w in the legend is the run summary's), the
+    causally, as an instrument would: no wrap-around of the record's end into its start,
+    `causal_weighting`; the a_w in the legend is the run summary's), the
     band the four mounts' dynamic deflections fill with the limiter stops, and the Wd
     running r.m.s. of the pelvis's horizontal acceleration."""
-    from stretcher_fmi.comfort.metrics import rms, running_rms
+    from stretcher_fmi.comfort.metrics import running_rms
     from stretcher_fmi.comfort.weighting import apply_weighting
-    plt = _plt()
     t = result.data[:, 0]
     fs = _fs(result)
     cols = result.columns
-    fig, axes = plt.subplots(4, 1, figsize=(10, 11), gridspec_kw={"height_ratios": [1.4, 1, 0.8, 0.8]})
+    fig, axes = figure((10, 11), 4, 1, gridspec_kw={"height_ratios": [1.4, 1, 0.8, 0.8]})
     ax_w, ax_r, ax_d, ax_h = axes
     deck = result.column("Occupant.deck_az") if "Occupant.deck_az" in cols else result.data[:, 1]
     i0, i1 = worst_window(apply_weighting(deck, fs, "Wk"), fs)
@@ -131,9 +206,9 @@ def time_histories_figure(result, clearance_mm: float | None = None):
         x = result.column(label)
         shown = f"{name} (within 1 % of the deck)" if name == "pelvis" and same else name
         ax_w.plot(t[sel], x[sel], color=colour, ls=style, lw=lw, zorder=z, label=shown)
-        run = running_rms(apply_weighting(x, fs, "Wk", method="sos"), fs, TAU_S)
-        ax_r.plot(t, run, color=colour, ls=style, lw=lw, zorder=z,
-                  label=f"{name}: a_w = {rms(apply_weighting(x, fs, 'Wk')):.2f}, "
+        run = running_rms(causal_weighting(x, fs, "Wk"), fs, TAU_S)
+        ax_r.plot(*min_max_columns(t, run), color=colour, ls=style, lw=lw, zorder=z,
+                  label=f"{name}: a_w = {_summary_aw(result, name, 'z', x, fs, 'Wk'):.2f}, "
                         f"MTVV = {run.max():.2f} m/s²")
     whole = i0 == 0 and i1 == len(t)
     ax_w.set_xlim(t[i0], t[i1 - 1])
@@ -172,9 +247,9 @@ def time_histories_figure(result, clearance_mm: float | None = None):
         label = f"Occupant.pelvis_a{a}"
         if label in cols:
             x = result.column(label)
-            ax_h.plot(t, running_rms(apply_weighting(x, fs, "Wd", method="sos"), fs, TAU_S),
+            ax_h.plot(*min_max_columns(t, running_rms(causal_weighting(x, fs, "Wd"), fs, TAU_S)),
                       color=colour, ls=style, lw=1.2,
-                      label=f"pelvis {a}: a_w = {rms(apply_weighting(x, fs, 'Wd')):.2f} m/s²")
+                      label=f"pelvis {a}: a_w = {_summary_aw(result, 'pelvis', a, x, fs, 'Wd'):.2f} m/s²")
     ax_h.set_ylim(bottom=0.0)
     ax_h.set_ylabel("Wd running r.m.s. (m/s²)")
     ax_h.set_title("horizontal, whole drive: Wd-weighted running r.m.s. at the pelvis", fontsize=10)
@@ -187,7 +262,7 @@ def time_histories_figure(result, clearance_mm: float | None = None):
         ax.grid(alpha=0.3)
     s = result.summary
     fig.suptitle(f"{s['isolator']} on {s['road']}: isolation efficiency {_efficiency_text(s)}")
-    fig.tight_layout()
+    margins(fig, top=0.65, bottom=0.6, right=0.25, hspace=0.42)
     return fig
 
 
@@ -198,9 +273,8 @@ def time_histories(result, path: Path, clearance_mm: float | None = None):
 
 def psd_figure(result):
     """Floor, deck and pelvis vertical PSD over the band the road excites."""
-    plt = _plt()
     fs = _fs(result)
-    fig, ax = plt.subplots(figsize=(9, 5))
+    fig, ax = figure((9, 5))
     curves, same = [], _pelvis_follows_deck(result)
     for label, name, colour, style, lw, z in VERTICAL:
         if label not in result.columns:
@@ -215,7 +289,7 @@ def psd_figure(result):
     quiet = max(float(p.max()) for _, p in curves) < ROUND_OFF_PSD
     ax.set_title(f"{s['isolator']} on {s['road']}: vertical acceleration PSD"
                  + ("\n(round-off level: this road excites nothing)" if quiet else ""))
-    fig.tight_layout()
+    margins(fig, top=0.6 if quiet else 0.38, right=0.15)
     return fig
 
 

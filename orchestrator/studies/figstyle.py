@@ -1,7 +1,7 @@
 """Plot conventions shared by the command line's plots and the studies' figures: the Wk
 band, line styles that stay readable in grey print, 1-2-5 labels on short log axes and the
-PSD axes of every vibration spectrum (matplotlib imported inside each function, Agg).
-Imports nothing of the orchestrator."""
+PSD axes of every vibration spectrum (matplotlib imported inside each function, Agg), and a
+figure on the Agg canvas without pyplot (`figure`). Imports nothing of the orchestrator."""
 from __future__ import annotations
 
 import math
@@ -20,6 +20,27 @@ def pyplot():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+def figure(figsize, nrows: int = 1, ncols: int = 1, **subplots):
+    """(Figure, axes) drawn by Agg directly: no pyplot (its import and figure manager cost
+    more than a plot; nothing to close, the figure goes when it is no longer referenced).
+    `subplots` as Figure.subplots (gridspec_kw, sharex, ...)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **subplots)
+
+
+def margins(fig, left: float = 0.8, right: float = 0.2, bottom: float = 0.55,
+            top: float = 0.35, **space) -> None:
+    """Fixed margins in inches (room for one line of tick labels and an axis label on the
+    left and bottom, a title on top) instead of tight_layout, whose dry-run draw costs as
+    much as drawing the figure. `space`: hspace, wspace as Figure.subplots_adjust."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h,
+                        top=1.0 - top / h, **space)
 
 
 def log_ticks(ax, axis: str = "x") -> None:
