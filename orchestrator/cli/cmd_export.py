@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..cosim.ssp_export import export
 from .common import add_scenario_arguments, scenario_from_args
 
 
@@ -17,6 +16,7 @@ def register(sub) -> None:
 
 
 def main(args) -> int:
+    from ..cosim.ssp_export import export
     out = export(scenario_from_args(args), args.output)
     print(f"wrote {out}")
     return 0

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from stretcher_fmi.errors import InputError
 
-from ..cosim.scenario import DEFAULT_STEP
+from ..cosim.experiment import DEFAULT_STEP
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_figure, write_json
 from .common import (

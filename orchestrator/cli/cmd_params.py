@@ -5,8 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from stretcher_fmi.errors import InputError
 
 from ..files import to_json
@@ -118,6 +116,8 @@ def isolator_curves(scenario, n: int = 401) -> dict:
     where it lies on the l axis: the horizontal position is at l = −D_s."""
     import warnings
 
+    import numpy as np
+
     from ..cosim.components import physics_class
     from ..cosim.scenario import load_system, parameters_for
     system = load_system(scenario)
@@ -174,6 +174,7 @@ def plot_isolator_curves(curves: dict, path: Path) -> Path:
 
 def isolator_curves_figure(curves: dict):
     """Two panels, force and stiffness against the deflection from the static position."""
+    import numpy as np
     from .plots import _plt
     plt = _plt()
     l_mm = curves["deflection_m"] * 1e3

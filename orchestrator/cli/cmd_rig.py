@@ -9,8 +9,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from stretcher_fmi.errors import InputError
 
 from ..files import ResultFolder, to_json, write_json
@@ -151,6 +149,7 @@ def write_transmissibility_csv(path: Path, report: dict) -> Path:
 
 def _shown(points, n=20):
     """The stepped-sine points, or ~n log-spaced representatives of a random curve."""
+    import numpy as np
     if len(points) <= n + 5:
         return points
     f = np.array([p["frequency_hz"] for p in points])
@@ -226,6 +225,7 @@ def plot_transmissibility(report: dict, path: Path):
 def transmissibility_figure(report: dict):
     """|T| and phase of deck (and pelvis, where it differs) per curve; a marker and line
     style per curve, |T| = 1 in the legend, 1-2-5 labels on the log axes."""
+    import numpy as np
     from .plots import MARKERS, STYLES, _plt, log_ticks
     plt = _plt()
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 7), sharex=True,

@@ -8,8 +8,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from stretcher_fmi.errors import InputError
 
 from ..cosim.system import ISOLATOR_VARIANTS
@@ -112,6 +110,7 @@ def main(args) -> int:
 
 
 def write_series(path: Path, ok: dict) -> Path:
+    import numpy as np
     first = next(iter(ok.values()))["series"]
     cols, data = ["time"], [first["time"]]
     for n, r in ok.items():

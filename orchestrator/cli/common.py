@@ -7,7 +7,8 @@ from pathlib import Path
 
 from stretcher_fmi.errors import InputError
 
-from ..cosim.scenario import DEFAULT_STEP, ROAD_CHOICES, Scenario
+from ..cosim.experiment import DEFAULT_STEP
+from ..cosim.roads import ROAD_CHOICES
 from ..cosim.system import ISOLATOR_VARIANTS, check_variant, isolator_variant
 
 
@@ -139,6 +140,7 @@ def scenario_from_args(args, isolator: str | None = None) -> Scenario:
         chosen = "WireRope"
     if chosen is not None:
         chosen = check_variant(chosen)  # a variant in any case, or a user's FMU
+    from ..cosim.scenario import Scenario
     stored = bool(args.system)  # unset flags take the system's stored values
     return Scenario(isolator=chosen, road=args.road or (None if stored else "gravel"),
                     speed_kmh=args.speed,
@@ -152,19 +154,23 @@ class Progress:
     """tqdm progress bar on stderr (silent when stderr is not a terminal and quiet=True)."""
 
     def __init__(self, desc: str, total: int = 100, quiet: bool = False):
+        self.bar, self._last = None, 0
+        if quiet or not sys.stderr.isatty():
+            return  # tqdm is imported only for a bar that shows
         from tqdm import tqdm
         self.bar = tqdm(total=total, desc=desc, unit="%", file=sys.stderr, leave=False,
-                        disable=quiet or not sys.stderr.isatty(), bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
-        self._last = 0
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
 
     def __call__(self, k: int, n: int) -> None:
         pct = int(100 * k / n)
         if pct > self._last:
-            self.bar.update(pct - self._last)
+            if self.bar is not None:
+                self.bar.update(pct - self._last)
             self._last = pct
 
     def close(self):
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
 
 
 # library parameter name -> the flag that sets it: errors of the library name the parameter

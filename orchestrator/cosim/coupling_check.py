@@ -9,6 +9,7 @@ there is no model to judge by: nothing is refused and the estimate is None with 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -78,14 +79,55 @@ _STEPS: dict = {}
 
 def coupled_step(chain, step: float, algorithm: str):
     """The model of the master's step (kept: the check before a run and the estimate after
-    it use the same one)."""
+    it use the same one; its matrix exponentials also between runs, `StepStore`)."""
     from stretcher_fmi.coupling_error import CoupledStep
     key = (id(chain), step, algorithm)
     if key not in _STEPS:
         if len(_STEPS) >= 4:
             _STEPS.pop(next(iter(_STEPS)))
-        _STEPS[key] = (chain, CoupledStep(chain.parts, step, algorithm))
+        _STEPS[key] = (chain, CoupledStep(chain.parts, step, algorithm, store=StepStore.default()))
     return _STEPS[key][1]
+
+
+class StepStore:
+    """The matrix exponentials of the coupled step (coupling_error.foh_matrices) as .npy
+    files in ``coupling-steps/`` beside the FMU cache, so that a run of a chain and step run
+    before neither imports scipy.linalg nor computes them: the same arrays, bit for bit
+    (the key hashes the matrices, the step and scipy's version). Holds at most LIMIT files
+    (the oldest go); a folder that cannot be written only means computing them again."""
+
+    LIMIT = 256
+    _default = None
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+
+    @classmethod
+    def default(cls) -> "StepStore":
+        if cls._default is None:
+            from .fmu_build import default_cache_dir
+            cls._default = cls(default_cache_dir().parent / "coupling-steps")
+        return cls._default
+
+    def get(self, key: str):
+        try:
+            return np.load(self.folder / f"{key}.npy", allow_pickle=False)
+        except (OSError, ValueError, EOFError):
+            return None
+
+    def put(self, key: str, array) -> None:
+        import os
+        tmp = self.folder / f".{key}.{os.getpid()}.tmp"
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            with open(tmp, "wb") as fh:
+                np.save(fh, array, allow_pickle=False)
+            os.replace(tmp, self.folder / f"{key}.npy")
+            kept = sorted(self.folder.glob("*.npy"), key=lambda p: p.stat().st_mtime)
+            for old in kept[:max(0, len(kept) - self.LIMIT)]:
+                old.unlink(missing_ok=True)
+        except OSError:
+            tmp.unlink(missing_ok=True)
 
 
 def check_step(system, params: dict, step: float, algorithm: str) -> None:

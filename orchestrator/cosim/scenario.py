@@ -19,9 +19,8 @@ from .components import check_parameter, physics_class
 from .contract import require_isolator_fmu, source_name, user_fmu, variant_label
 from .experiment import DEFAULT_STEP  # re-exported: the CLI's default
 from .faults import deferred_interrupt
+from .roads import ROAD_CHOICES  # re-exported: the CLI's help
 from .system import System, default_system, isolator_variant
-
-ROAD_CHOICES = "gravel, asphalt, flat, bump, pit, A..H or csv:PATH"
 
 
 @dataclass

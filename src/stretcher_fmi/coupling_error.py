@@ -35,7 +35,7 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 _GROWTH_TOL = 1e-7
 
 
-def foh_matrices(A: np.ndarray, B: np.ndarray, h: float):
+def foh_matrices(A: np.ndarray, B: np.ndarray, h: float, store=None):
     """(Φ, Γ0, Γ1) of ẋ = A x + B u over one step h with u(τ) = u_k + w·τ/h:
     x_{k+1} = Φ x_k + Γ0 u_k + Γ1 w.
 
@@ -45,6 +45,11 @@ def foh_matrices(A: np.ndarray, B: np.ndarray, h: float):
         Continuous state and input matrices (n×n, n×m).
     h : float
         Step (s).
+    store : object, optional
+        Keeps results between processes: ``get(key)`` gives the array [Φ | Γ0 | Γ1] stored
+        under `key` (or None) and ``put(key, array)`` stores it; the key is a hash of A, B,
+        h and scipy's version, so a stored result is the one this install computes (a
+        process that finds it does not import scipy.linalg).
 
     Returns
     -------
@@ -52,13 +57,33 @@ def foh_matrices(A: np.ndarray, B: np.ndarray, h: float):
         Φ = e^{Ah}, Γ0 = ∫₀ʰ e^{A(h−τ)} B dτ, Γ1 = ∫₀ʰ e^{A(h−τ)} B τ/h dτ, from one matrix
         exponential of the augmented system (Van Loan).
     """
-    from scipy.linalg import expm
     n, m = B.shape
+    key = None
+    if store is not None:
+        key = _foh_key(A, B, h)
+        E = store.get(key)
+        if E is not None and E.shape == (n, n + 2 * m):
+            return E[:, :n], E[:, n:n + m], E[:, n + m:]
+    from scipy.linalg import expm
     M = np.zeros((n + 2 * m, n + 2 * m))
     M[:n, :n], M[:n, n:n + m] = A * h, B * h
     M[n:n + m, n + m:] = np.eye(m)
     E = expm(M)
+    if store is not None:
+        store.put(key, np.ascontiguousarray(E[:n]))
     return E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
+
+
+def _foh_key(A: np.ndarray, B: np.ndarray, h: float) -> str:
+    import hashlib
+
+    import scipy
+    A, B = np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(B, dtype=float)
+    d = hashlib.sha256(f"foh {A.shape} {B.shape} {float(h)!r} scipy {scipy.__version__} "
+                       f"{A.dtype.str}".encode())
+    d.update(A.tobytes())
+    d.update(B.tobytes())
+    return d.hexdigest()[:32]
 
 
 class CoupledStep:
@@ -72,9 +97,12 @@ class CoupledStep:
         Communication step (s).
     algorithm : str
         "gauss-seidel" or "jacobi".
+    store : object, optional
+        Where the step's matrix exponentials are kept between processes (`foh_matrices`).
     """
 
-    def __init__(self, parts: ChainParts, h: float, algorithm: str = "gauss-seidel"):
+    def __init__(self, parts: ChainParts, h: float, algorithm: str = "gauss-seidel",
+                 store=None):
         if algorithm not in ALGORITHMS:
             raise InputError(f"unknown algorithm '{algorithm}'")
         self.parts, self.h, self.algorithm = parts, float(h), algorithm
@@ -82,11 +110,12 @@ class CoupledStep:
         self.nb, self.ni, self.m = p.Wx.shape[0], p.Jx.shape[0], p.Fu.shape[0]
         self.nq = p.Lq.shape[0]
         m8 = 8 + self.m
-        self.Pb, G0, G1 = foh_matrices(p.Wx - p.Bq @ p.Lq, np.hstack([p.Wr, p.Wf, p.Bq]), h)
+        self.Pb, G0, G1 = foh_matrices(p.Wx - p.Bq @ p.Lq, np.hstack([p.Wr, p.Wf, p.Bq]), h,
+                                       store)
         self.G0r, self.G0f, self.G0q = G0[:, :8], G0[:, 8:m8], G0[:, m8:]
         self.G1r, self.G1f, self.G1q = G1[:, :8], G1[:, 8:m8], G1[:, m8:]
         if self.ni:
-            self.Pi, self.G0i, self.G1i = foh_matrices(p.Jx, p.Ju, h)
+            self.Pi, self.G0i, self.G1i = foh_matrices(p.Jx, p.Ju, h, store)
         self.FP = p.Fu @ p.P
 
     # ---- stability ----------------------------------------------------------------------
