@@ -25,12 +25,29 @@ def pyplot():
 def figure(figsize, nrows: int = 1, ncols: int = 1, **subplots):
     """(Figure, axes) drawn by Agg directly: no pyplot (its import and figure manager cost
     more than a plot; nothing to close, the figure goes when it is no longer referenced).
+    Each axes' title sits at its top (matplotlib's search for top-side tick labels to lift
+    it over, which none of these figures has, costs a quarter of the drawing).
     `subplots` as Figure.subplots (gridspec_kw, sharex, ...)."""
+    import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     fig = Figure(figsize=figsize)
     FigureCanvasAgg(fig)
-    return fig, fig.subplots(nrows, ncols, **subplots)
+    with matplotlib.rc_context({"axes.titley": 1.0}):
+        return fig, fig.subplots(nrows, ncols, **subplots)
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def decade_label(value, _pos=None) -> str:
+    """'10⁻⁴' at a decade, '' elsewhere: a log axis's decade labels in Unicode superscripts
+    (matplotlib's own 10^n labels need its mathtext parser, whose first use costs more than
+    the rest of a plot)."""
+    e = math.log10(value) if value > 0 else math.nan
+    if not math.isfinite(e) or abs(e - round(e)) > 1e-9:
+        return ""
+    return "10" + str(int(round(e))).translate(_SUPERSCRIPT)
 
 
 def margins(fig, left: float = 0.8, right: float = 0.2, bottom: float = 0.55,
@@ -82,3 +99,7 @@ def psd_axes(ax, curves: list, reference, nyquist: float) -> None:
     ax.set_ylabel("PSD of vertical acc. ((m/s²)²/Hz)")
     ax.grid(True, which="both", alpha=0.3)
     log_ticks(ax, "x")
+    if math.log10(2.0 * PSD_RANGE) >= 3.0:  # decades only: 10⁰, 10⁻¹, ...
+        from matplotlib.ticker import FuncFormatter, NullFormatter
+        ax.yaxis.set_major_formatter(FuncFormatter(decade_label))
+        ax.yaxis.set_minor_formatter(NullFormatter())
