@@ -61,8 +61,11 @@ def write_csv(path: Path, columns: list[str], data) -> Path:
 
 def write_figure(path: Path, fig) -> Path:
     def write(p):
+        fmt = Path(path).suffix.lstrip(".") or "png"
+        # zlib level 3: a third faster than PIL's 6, the same size for plots (mostly white)
+        extra = {"pil_kwargs": {"compress_level": 3}} if fmt == "png" else {}
         with open(p, "wb") as fh:
-            fig.savefig(fh, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
+            fig.savefig(fh, dpi=110, format=fmt, **extra)
     out = atomic_write(path, write)
     import sys
     plt = sys.modules.get("matplotlib.pyplot")  # a figure made without pyplot: nothing to close

@@ -223,8 +223,7 @@ def third_octave_figure(result: dict, title: str):
     from stretcher_fmi.comfort import band_factors
     from stretcher_fmi.comfort.octave import band_numbers
 
-    from .plots import _plt
-    plt = _plt()
+    from .plots import figure
     ch = result["channels"]
     top = max(max(s["third_octave"]["rms"]) for s in ch.values())
     floor = top / 10 ** DECADES
@@ -245,8 +244,8 @@ def third_octave_figure(result: dict, title: str):
             members.append((name, oct_, keep))
     if not groups:
         return None, notes
-    fig, axes = plt.subplots(len(groups), 1, figsize=(10, 3.6 * len(groups) + 0.6),
-                             sharex=True, squeeze=False)
+    fig, axes = figure((10, 3.6 * len(groups) + 0.6), len(groups), 1, sharex=True,
+                       squeeze=False)
     fmt = FuncFormatter(lambda v, _: f"{v:g}")
     grays = np.linspace(0.75, 0.2, len(_BOUNDARIES))
     for ax, (weighting, members) in zip(axes[:, 0], groups.items()):

@@ -175,10 +175,9 @@ def plot_isolator_curves(curves: dict, path: Path) -> Path:
 def isolator_curves_figure(curves: dict):
     """Two panels, force and stiffness against the deflection from the static position."""
     import numpy as np
-    from .plots import _plt
-    plt = _plt()
+    from .plots import figure
     l_mm = curves["deflection_m"] * 1e3
-    fig, (axf, axk) = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
+    fig, (axf, axk) = figure((8, 8), 2, 1, sharex=True)
     groups: dict = {}  # mounts with equal load draw one curve
     for m in curves["mounts"]:
         groups.setdefault(round(m["load_N"], 6), []).append(m)

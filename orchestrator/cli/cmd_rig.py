@@ -226,10 +226,8 @@ def transmissibility_figure(report: dict):
     """|T| and phase of deck (and pelvis, where it differs) per curve; a marker and line
     style per curve, |T| = 1 in the legend, 1-2-5 labels on the log axes."""
     import numpy as np
-    from .plots import MARKERS, STYLES, _plt, log_ticks
-    plt = _plt()
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 7), sharex=True,
-                                   gridspec_kw={"height_ratios": [2, 1]})
+    from .plots import MARKERS, STYLES, figure, log_ticks, margins
+    fig, (ax1, ax2) = figure((9, 7), 2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     sine = report["input"] == "sine"
     for k, c in enumerate(report["curves"]):
         f = np.array([p["frequency_hz"] for p in c["points"]])
@@ -257,5 +255,5 @@ def transmissibility_figure(report: dict):
     ax2.grid(True, which="both", alpha=0.3)
     log_ticks(ax1, "y")
     log_ticks(ax2, "x")
-    fig.tight_layout()
+    margins(fig, left=0.85, top=0.4, right=0.15, hspace=0.06)
     return fig

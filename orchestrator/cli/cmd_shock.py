@@ -153,11 +153,10 @@ def print_report(report: dict, out: Path, stream=sys.stdout) -> None:
 
 def plot_time_histories(ok: dict, spec, path: Path):
     from ..files import write_figure
-    from .plots import _plt
-    plt = _plt()
+    from .plots import figure, margins
     n = len(ok)
-    fig, axes = plt.subplots(n, 2, figsize=(12, 2.2 * n + 1.0), sharex=True, squeeze=False,
-                             gridspec_kw={"width_ratios": [2, 1]})
+    fig, axes = figure((12, 2.2 * n + 1.0), n, 2, sharex=True, squeeze=False,
+                       gridspec_kw={"width_ratios": [2, 1]})
     for k, (name, r) in enumerate(ok.items()):
         s, f = r["series"], r["figures"]
         ax, axd = axes[k]
@@ -177,6 +176,11 @@ def plot_time_histories(ok: dict, spec, path: Path):
     axes[-1][0].set_xlabel("time (s)")
     axes[-1][1].set_xlabel("time (s)")
     fig.suptitle(f"{spec.shape} {spec.profile} {spec.height_mm:g} mm x {spec.length_m:g} m at "
-                 f"{spec.speed_kmh:g} km/h ({spec.base})")
-    fig.tight_layout()
+                 f"{spec.speed_kmh:g} km/h ({spec.base})", y=1.0 - 0.12 / (2.2 * n + 1.0))
+    # rows 0.4 in apart (room for a 9 pt title), columns 0.7 in (the right one's labels);
+    # subplots_adjust takes them as fractions of the mean axes height and width
+    gap_h, gap_w = 0.4, 0.7
+    mean_h = (2.2 * n + 1.0 - 0.65 - 0.5 - (n - 1) * gap_h) / n
+    mean_w = (12.0 - 0.75 - 0.2 - gap_w) / 2
+    margins(fig, left=0.75, top=0.65, bottom=0.5, hspace=gap_h / mean_h, wspace=gap_w / mean_w)
     return write_figure(path, fig)

@@ -314,8 +314,7 @@ def _efficiency_figure(eff: dict, scenario: str):
     from matplotlib.patches import Patch
 
     from ..studies.thesis import TARGET
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(9, 4.8))
+    fig, ax = figure((9, 4.8))
     values = list(eff.values())
     meets = [math.isfinite(e) and e >= TARGET for e in values]
     bars = ax.bar(list(eff), [e if math.isfinite(e) else 0.0 for e in values],
@@ -334,15 +333,14 @@ def _efficiency_figure(eff: dict, scenario: str):
     ax.set_title(f"Deck vs floor, Wk-weighted: 1 − a_w,deck / a_w,floor ({scenario})", fontsize=10)
     ax.tick_params(axis="x", labelsize=8)
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
+    margins(fig, bottom=0.4, right=0.15)
     return fig
 
 
 def _psd_overlay_figure(results: dict, scenario: str):
-    plt = _plt()
     names = list(results)
     first = results[names[0]]
-    fig, ax = plt.subplots(figsize=(9, 5.2))
+    fig, ax = figure((9, 5.2))
     fs = _fs(first)
     floor = _psd(first.column("Vehicle.floor_az"), fs)
     ax.loglog(*floor, color="k", lw=2.2, zorder=3, label=f"floor ({names[0]} run)")
@@ -355,14 +353,13 @@ def _psd_overlay_figure(results: dict, scenario: str):
     psd_axes(ax, curves, floor, fs / 2.0)
     ax.legend(fontsize=8, loc="best", ncol=2)
     ax.set_title(f"Deck vertical acceleration PSD per variant ({scenario})", fontsize=10)
-    fig.tight_layout()
+    margins(fig, right=0.15)
     return fig
 
 
 def _deflection_figure(results: dict, eff: dict, scenario: str):
     from ..studies.thesis import LIMIT_MM, TARGET
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 5.5))
+    fig, ax = figure((8, 5.5))
     stat = {n: _number(r.summary.get("static_deflection_mm")) for n, r in results.items()}
     for k, n in enumerate(results):
         ax.scatter(stat[n], eff[n], s=60, marker=MARKERS[k % len(MARKERS)], color=f"C{k % 10}",
@@ -383,7 +380,7 @@ def _deflection_figure(results: dict, eff: dict, scenario: str):
     ax.set_title(f"Static deflection vs isolation efficiency ({scenario})", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
+    margins(fig)
     return fig
 
 
