@@ -203,10 +203,12 @@ def main(argv=None) -> int:
         _print_row(row, "B" in sides)
     rr = report["rows"]
     if "run" in rr and "run_no_plots" in rr:  # the plots as the whole process pays them
-        diff = {tag: rr["run"][tag]["wall_s"] - rr["run_no_plots"][tag]["wall_s"] for tag in sides}
+        diff = {tag: {k: rr["run"][tag][k] - rr["run_no_plots"][tag][k] for k in ("wall_s", "cpu_s")}
+                for tag in sides}
         report["plots_by_difference_s"] = diff
-        print("  plots as default − --no-plots (wall medians): "
-              + ", ".join(f"{t} {v:.2f} s" for t, v in diff.items()))
+        print("  plots as default − --no-plots (medians; on a busy machine read the CPU): "
+              + ", ".join(f"{t} {v['wall_s']:.2f} s wall {v['cpu_s']:.2f} s cpu"
+                          for t, v in diff.items()))
         if "run" in rr:
             rtf = {tag: args.duration / rr["run"][tag]["wall_s"] for tag in sides}
             report["end_to_end_rtf"] = rtf
