@@ -200,3 +200,19 @@ def _time_step(st, p, R, algorithm):
         w_prev, q_prev, v_prev = w, q, v
         x, xi = x_next, xi_next
     return out
+
+
+def test_foh_matrices_kept_in_a_store_are_the_same_bytes(tmp_path):
+    """A stored step (orchestrator.cosim.coupling_check.StepStore) gives back exactly what
+    computing it gives, and is found again by a new store on the same folder."""
+    from orchestrator.cosim.coupling_check import StepStore
+    rng = np.random.default_rng(3)
+    A, B = rng.standard_normal((5, 5)) - 3.0 * np.eye(5), rng.standard_normal((5, 2))
+    fresh = foh_matrices(A, B, 2e-3)
+    first = foh_matrices(A, B, 2e-3, StepStore(tmp_path))
+    assert len(list(tmp_path.glob("*.npy"))) == 1
+    again = foh_matrices(A, B, 2e-3, StepStore(tmp_path))
+    for a, b, c in zip(fresh, first, again):
+        assert a.tobytes() == b.tobytes() == c.tobytes() and a.shape == c.shape
+    foh_matrices(A, B, 1e-3, StepStore(tmp_path))  # another step: another entry
+    assert len(list(tmp_path.glob("*.npy"))) == 2

@@ -205,3 +205,39 @@ def test_psd_axes_takes_a_curve_with_no_bin_in_the_band():
     psd_axes(ax, [full, short], full, 250.0)
     assert ax.get_ylim()[1] == 2.0 * 2e-3
     plt.close(fig)
+
+
+def test_welch_psd_is_scipys_and_the_causal_weighting_an_instruments():
+    """The plots' numpy Welch PSD is scipy.signal.welch's (same segments, window and
+    scaling), and their causal weighting follows the causal IIR filter of the comfort module
+    (the same running r.m.s. to 1 %, its maximum, the MTVV, to 0.1 %)."""
+    from scipy.signal import welch
+
+    from stretcher_fmi.comfort.metrics import running_rms
+    from stretcher_fmi.comfort.weighting import apply_weighting
+    rng = np.random.default_rng(5)
+    for n in (300, 4001, 30001):
+        x = np.cumsum(rng.standard_normal(n)) * 0.05 + rng.standard_normal(n)
+        f, p = plots._psd(x, 500.0)
+        seconds = min(8.0, max(2.0, n / 500.0 / 4.0))
+        f_ref, p_ref = welch(x, fs=500.0, nperseg=int(min(n, max(256, 500.0 * seconds))))
+        assert np.array_equal(f, f_ref) and p == pytest.approx(p_ref, rel=1e-9, abs=1e-15)
+    t = np.arange(int(30 * FS)) / FS
+    x = np.sin(2 * np.pi * 5.0 * t) * (1.0 + (t > 12.0)) + 0.3 * rng.standard_normal(t.size)
+    for w in ("Wk", "Wd"):
+        ref = running_rms(apply_weighting(x, FS, w, method="sos"), FS)
+        got = running_rms(plots.causal_weighting(x, FS, w), FS)
+        assert np.max(np.abs(got - ref)) <= 0.01 * ref.max()
+        assert got.max() == pytest.approx(ref.max(), rel=1e-3)
+
+
+def test_min_max_columns_keep_every_peak_in_time_order():
+    t = np.arange(100_000) / FS
+    y = np.sin(2 * np.pi * 0.3 * t)
+    y[12_345], y[67_890] = 5.0, -4.0  # one-sample spikes
+    td, yd = plots.min_max_columns(t, y, columns=1000)
+    assert len(td) <= 2 * 1000 + 100
+    assert yd.max() == 5.0 and yd.min() == -4.0
+    assert np.all(np.diff(td) >= 0.0)  # still a curve in time
+    short = np.arange(10.0)
+    assert plots.min_max_columns(short, short)[0] is short  # a short record as it is
