@@ -21,7 +21,6 @@ import numpy as np
 from ..studies.figstyle import (  # noqa: F401  (re-exported: the commands draw with them)
     MARKERS, PSD_EDGE_DB, PSD_RANGE, STYLES, WK_BAND, WK_SENSITIVE, content_edge, figure,
     log_ticks, margins, psd_axes)
-from ..studies.figstyle import pyplot as _plt  # noqa: F401  (the commands' own figures)
 
 ROUND_OFF_PSD = 1e-20        # (m/s²)²/Hz: below this a PSD is round-off, not motion
 WINDOW_S = 5.0               # readable time window of the time histories
