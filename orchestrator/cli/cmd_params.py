@@ -5,8 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from stretcher_fmi.errors import InputError
 
 from ..files import to_json
@@ -119,6 +117,8 @@ def isolator_curves(scenario, n: int = 401) -> dict:
     where it lies on the l axis: the horizontal position is at l = −D_s."""
     import warnings
 
+    import numpy as np
+
     from ..cosim.components import physics_class
     from ..cosim.scenario import load_system, parameters_for
     system = load_system(scenario)
@@ -175,10 +175,10 @@ def plot_isolator_curves(curves: dict, path: Path) -> Path:
 
 def isolator_curves_figure(curves: dict):
     """Two panels, force and stiffness against the deflection from the static position."""
-    from .plots import _plt
-    plt = _plt()
+    import numpy as np
+    from .plots import figure
     l_mm = curves["deflection_m"] * 1e3
-    fig, (axf, axk) = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
+    fig, (axf, axk) = figure((8, 8), 2, 1, sharex=True)
     groups: dict = {}  # mounts with equal load draw one curve
     for m in curves["mounts"]:
         groups.setdefault(round(m["load_N"], 6), []).append(m)
