@@ -28,6 +28,7 @@ def register(sub) -> None:
 
 
 NOT_RUN = "not run: interrupted before it started"
+STOP_GRACE = 20.0  # s a running candidate has to stop after an interrupt, then it is killed
 HEAVE_NOTE = ("f_n, zeta: deck heave with deck + patient as one mass on the mounts' vertical "
               "tangent stiffness and damping at rest, floor held (zeta > 1: no oscillation)")
 
@@ -92,7 +93,11 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
     todo = list(cases.items())
     running = {}  # sentinel -> (label, process, connection, start time)
 
+    parent = os.getpid()
+
     def child(conn, label, sc, obs):
+        from ..cosim.faults import die_with_parent
+        die_with_parent(parent)  # a parent killed outright takes its workers with it
         # not the parent's deferring handler: a Ctrl-C before run() defers it stops here
         signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
@@ -114,7 +119,7 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
         if progress:
             progress(label)
 
-    forwarded = False
+    forwarded = None  # when the interrupt was forwarded to the running candidates
     while todo or running:
         while todo and len(running) < jobs and not interrupt.pending:
             label, sc = todo.pop(0)
@@ -124,8 +129,8 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
             proc.start()
             send.close()
             running[proc.sentinel] = (label, proc, recv, time.monotonic())
-        if interrupt.pending and not forwarded:
-            forwarded = True  # the children stop at their next step with partial results
+        if interrupt.pending and forwarded is None:
+            forwarded = time.monotonic()  # the children stop at their next step, partial
             for _, proc, _, _ in running.values():
                 os.kill(proc.pid, signal.SIGINT)
             todo.clear()
@@ -146,6 +151,9 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
             elif timeout is not None and now - t0 > timeout:
                 proc.kill()
                 outcome = f"timed out after {timeout:g} s"
+            elif forwarded is not None and now - forwarded > STOP_GRACE:
+                proc.kill()  # it did not stop at the interrupt: a stop is never unbounded
+                outcome = f"killed: it did not stop within {STOP_GRACE:g} s of the interrupt"
             else:
                 continue
             recv.close()
@@ -157,6 +165,13 @@ def run_variants(scenarios: list, jobs: int = 1, progress=None) -> dict:
     """variant -> RunResult or error string. Failures do not stop the others (`sweep`)."""
     from ..cosim.contract import variant_label
     return sweep({variant_label(sc.isolator): sc for sc in scenarios}, jobs, progress)
+
+
+def _row_label(name: str, result, duration: float) -> str:
+    """The variant's name, and for a drive cut short how much of it its figures cover."""
+    if not result.partial:
+        return name
+    return f"{name} (partial: {result.summary['duration_s']:.3g} of {duration:g} s)"
 
 
 def main(args) -> int:
@@ -192,6 +207,7 @@ def main(args) -> int:
     report = {"scenario": {"road": args.road, "speed_kmh": driven_speed(next(iter(params.values()))),
                            "duration_s": args.duration, "step_s": args.step},
               "variants": {n: dict(r.summary, deck_heave=heave[n]) for n, r in ok.items()},
+              "partial_variants": [n for n, r in ok.items() if r.partial],
               "failed": failed, "partial": partial,
               "notes": [HEAVE_NOTE] + [n for n in notes if n]}
     write_json(out / "compare.json", report)
@@ -207,7 +223,7 @@ def main(args) -> int:
     if args.json:
         print(to_json(report))
     else:
-        rows = [[n, r.summary["floor"]["aw_z"], r.summary["deck"]["aw_z"], r.summary["pelvis"]["aw_z"],
+        rows = [[_row_label(n, r, args.duration), r.summary["floor"]["aw_z"], r.summary["deck"]["aw_z"], r.summary["pelvis"]["aw_z"],
                  r.summary["isolation_efficiency_pct"], r.summary["static_deflection_mm"],
                  (heave[n] or {}).get("natural_frequency_hz", "n/a"),
                  (heave[n] or {}).get("damping_ratio", "n/a"),
@@ -222,6 +238,12 @@ def main(args) -> int:
             print(f"note: {note}")
         for n, err in failed.items():
             print(f"{n}: FAILED: {err}")
+        cut = [n for n, r in ok.items() if r.partial]
+        if partial:
+            print(f"PARTIAL: interrupted; {len(cut)} row(s) marked partial cover only the "
+                  f"part of the drive done" + (f", {len(failed)} variant(s) not finished"
+                                               if failed else "")
+                  + "; compare.json says partial")
         print(f"results in {out}/")
     from ..cosim.faults import interrupt_exit_code
     return interrupt_exit_code() if partial else 1 if failed else 0

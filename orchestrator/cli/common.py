@@ -56,11 +56,31 @@ def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) ->
                    help="run a system from an SSP archive instead of the embedded default")
 
 
+class Once(argparse.Action):
+    """An option that takes one value: given twice, it is refused (never the last silently)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if getattr(namespace, f"_seen_{self.dest}", False):
+            parser.error(f"{option_string} given twice; give it once")
+        setattr(namespace, f"_seen_{self.dest}", True)
+        setattr(namespace, self.dest, values)
+
+
 def add_isolator_fmu_argument(p) -> None:
-    p.add_argument("--isolator-fmu", default=None, metavar="FILE.fmu",
+    p.add_argument("--isolator-fmu", default=None, metavar="FILE.fmu", action=Once,
                    help="your own isolator FMU in the Isolator slot (checked against the "
                         "contract first: `stretcher-fmi params --contract`); --set "
                         "Isolator.X=... reaches its parameters")
+    add_fmu_timeout_argument(p)
+
+
+def add_fmu_timeout_argument(p) -> None:
+    from ..cosim.watchdog import DEFAULT_TIMEOUT
+    p.add_argument("--fmu-timeout", type=positive_float, default=DEFAULT_TIMEOUT, metavar="S",
+                   action=Once,
+                   help=f"longest FMI call of a user's FMU, in s (default {DEFAULT_TIMEOUT:g}): "
+                        f"a call that takes longer fails the run, naming the component, the "
+                        f"FMI function and the time")
 
 
 def add_variants_argument(p: argparse.ArgumentParser, default: str) -> None:
@@ -172,7 +192,7 @@ FLAGS = {
     "seed": "--seed", "screen": "--screen", "max_static_mm": "--max-static-mm",
     "resume": "--resume", "jobs": "--jobs", "scheduler": "--scheduler", "out": "--out",
     "fs": "--fs", "time_column": "--time-column", "columns": "--column",
-    "masses": "--masses", "quantile": "--quantile",
+    "masses": "--masses", "quantile": "--quantile", "fmu_timeout": "--fmu-timeout",
 }
 
 

@@ -72,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     from ..cosim.faults import install_stop_handlers, interrupt_exit_code
+    from ..cosim.watchdog import set_timeout
+    set_timeout(getattr(args, "fmu_timeout", None))  # the bound of every user-FMU call
     install_stop_handlers()  # SIGTERM / SIGHUP stop a command as Ctrl-C does
     try:
         return _run_command(args, interrupt_exit_code)

@@ -21,6 +21,7 @@ import threading
 from contextlib import contextmanager
 
 from .observers import Observer
+from .watchdog import WATCHDOG
 
 
 class InterruptCheck(Observer):
@@ -73,6 +74,26 @@ def stop_signal_raises(signum, frame):
     raise KeyboardInterrupt
 
 
+def die_with_parent(parent: int | None = None) -> None:
+    """In a worker process: be killed (SIGKILL) when the parent dies, however it dies
+    (Linux PR_SET_PDEATHSIG; elsewhere nothing), and end now if it already has.
+
+    Parameters
+    ----------
+    parent : int, optional
+        The parent's pid, to catch a parent that died before this call.
+    """
+    import ctypes
+    import os
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # not Linux
+        pass
+    if parent is not None and os.getppid() != parent:
+        os._exit(1)
+
+
 def install_stop_handlers() -> None:
     """SIGTERM and SIGHUP act as Ctrl-C does (KeyboardInterrupt), so every command keeps
     what it finished and says so, instead of dying mid-write."""
@@ -87,7 +108,8 @@ def install_stop_handlers() -> None:
 def deferred_interrupt():
     """Context manager yielding an `InterruptCheck`; SIGINT, SIGTERM and SIGHUP only mark it
     pending (the run stops at the next communication point, or the writing of results
-    finishes first). A second signal while one is pending stops at once.
+    finishes first). A second signal while one is pending stops at once, and so does the
+    first during a call of a user's FMU (orchestrator.cosim.watchdog).
 
     Outside the main thread (where handlers cannot be installed) the handlers are left
     alone and the check never fires; an ignored signal stays ignored.
@@ -105,6 +127,8 @@ def deferred_interrupt():
                 signal.signal(sig, prev)
             raise KeyboardInterrupt
         guard.pending = True
+        # inside a call of a user's FMU (which may never return): stop that call now
+        WATCHDOG.interrupt_for_stop()
 
     for sig, prev in previous.items():
         if prev not in (signal.SIG_IGN, None):

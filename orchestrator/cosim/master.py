@@ -35,6 +35,7 @@ import numpy as np
 from stretcher_fmi.errors import InputError, SimulationError
 
 from .observers import _POSITION, DivergenceGuard, Observer, Recorder, Signal  # noqa: F401
+from .components import physics_class
 from .system import System
 
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
@@ -71,9 +72,38 @@ def model_description(fmu_path: Path):
         except (zipfile.BadZipFile, KeyError, OSError) as exc:
             raise InputError(f"not a readable FMU ({type(exc).__name__}: {exc})", source=key) from None
         except Exception as exc:  # fmpy's ValidationError, lxml's XMLSyntaxError, ...
-            detail = " ".join(str(exc).split())
+            detail = _bad_reference(key) or " ".join(str(exc).split())
             raise InputError(f"modelDescription.xml refused: {detail}", source=key) from None
     return _MODEL_DESCRIPTIONS[key]
+
+
+def _bad_reference(fmu: str) -> str:
+    """What in <ModelStructure> points past the model's variables (fmpy fails on it with a
+    bare 'list index out of range'): the variable, its attribute and the index; '' if none."""
+    import re
+    import zipfile
+    from xml.etree import ElementTree
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            with zf.open("modelDescription.xml") as fh:
+                root = ElementTree.parse(fh).getroot()
+    except Exception:
+        return ""
+    variables = root.findall("./ModelVariables/ScalarVariable")
+    n = len(variables)
+    for section in root.findall("./ModelStructure/*"):
+        for unknown in section.findall("Unknown"):
+            refs = [("index", unknown.get("index", ""))]
+            refs += [("dependencies", d) for d in (unknown.get("dependencies") or "").split()]
+            for attr, text in refs:
+                if not re.fullmatch(r"[0-9]+", text or "") or not 1 <= int(text) <= n:
+                    k = unknown.get("index", "")
+                    name = (variables[int(k) - 1].get("name") if re.fullmatch(r"[0-9]+", k)
+                            and 1 <= int(k) <= n else f"index {k}")
+                    return (f"<ModelStructure><{section.tag}> entry of '{name}': {attr} "
+                            f"'{text}' is not the index of one of the {n} model variables "
+                            f"(1..{n})")
+    return ""
 
 
 def output_dependencies(md) -> dict[str, set[str]]:
@@ -161,7 +191,7 @@ def _unpacked_intact(fmu_path: Path, folder: Path) -> bool:
         return False
 
 
-def _raw_calls(slave):
+def _raw_calls(slave, keep_gil: bool = True):
     """(fmi2DoStep, fmi2GetReal, fmi2SetReal, untyped) of the FMU's loaded library, called
     without releasing the GIL.
 
@@ -172,8 +202,12 @@ def _raw_calls(slave):
     get none and are called with arguments that are already ctypes objects (component
     pointer, value-reference array, size, value pointer): ctypes then converts nothing,
     about 1 µs less per call than fmpy's POINTER argtypes (benchmarks/bench_cosim.py).
-    Falls back to fmpy's typed functions (untyped False)."""
+    Falls back to fmpy's typed functions (untyped False); keep_gil False takes them always
+    (a user's FMU: its calls release the GIL, so the watchdog thread runs beside a native
+    call that hangs)."""
     raw = slave._functions
+    if not keep_gil:
+        return raw["fmi2DoStep"], raw["fmi2GetReal"], raw["fmi2SetReal"], False
     try:
         lib = ctypes.PyDLL(None, handle=slave.dll._handle)
         do_step = lib["fmi2DoStep"]  # fresh function objects: fmpy's stay as they are
@@ -289,7 +323,8 @@ class FastCalls(NamedTuple):
 class FmuInstance:
     """One FMU instance with preallocated input/output buffers and raw FMI calls."""
 
-    def __init__(self, name: str, fmu_path: Path, router: LogRouter | None = None):
+    def __init__(self, name: str, fmu_path: Path, router: LogRouter | None = None,
+                 watched: bool = False):
         """Instantiate one FMU.
 
         Parameters
@@ -300,9 +335,12 @@ class FmuInstance:
             The .fmu file.
         router : LogRouter, optional
             Where the FMU's messages go (the master's); a private one if not given.
+        watched : bool
+            A user's FMU: every FMI call is bounded by the watchdog (orchestrator.cosim.watchdog).
         """
         from fmpy.fmi2 import FMU2Slave
         self.name = name
+        self.watched = bool(watched)
         self.path = Path(fmu_path)
         self.md = model_description(self.path)
         self.variables = {v.name: v for v in self.md.modelVariables}
@@ -315,7 +353,13 @@ class FmuInstance:
                                instanceName=name)
         self._call("fmi2Instantiate", lambda: self.slave.instantiate(callbacks=self._callbacks, loggingOn=True))
         self._c = self.slave.component
-        self._do_step, self._get_real, self._set_real, untyped = _raw_calls(self.slave)
+        self._do_step, self._get_real, self._set_real, untyped = _raw_calls(self.slave,
+                                                                             not self.watched)
+        if self.watched:
+            from .watchdog import Watched
+            self._do_step = clock = Watched(self._do_step, name, "fmi2DoStep")
+            self._get_real = Watched(self._get_real, name, "fmi2GetReal", clock)
+            self._set_real = Watched(self._set_real, name, "fmi2SetReal", clock)
         self._c_arg = ctypes.c_void_p(self._c) if untyped else self._c
         self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
         self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
@@ -522,6 +566,9 @@ class FmuInstance:
     def _call(self, name, fn, t=None):
         from fmpy.fmi1 import FMICallException
         try:
+            if self.watched:
+                from .watchdog import watched_call
+                return watched_call(self.name, name, t, fn)
             return fn()
         except FMICallException as exc:
             self.raise_status(name, exc.status, t)
@@ -548,8 +595,17 @@ class FmuInstance:
                               status=_STATUS[status] if status < len(_STATUS) else str(status))
 
     def _last_message(self) -> str:
+        """The FMU's newest message that says something; for an exception in a pythonfmu
+        FMU ("Fatal py exception encountered: [doStep] PyObject_CallMethod" and the
+        exception's repr on the next line) the exception itself."""
         for msg in reversed(self.messages):
-            if msg and not msg.startswith("Fatal py exception") and msg != "unknown error":
+            if msg.startswith("Fatal py exception"):
+                head, _, text = msg.partition("\n")
+                text = " ".join(text.split())
+                if text and not text.startswith(("FmuHang", "FmuAbort", "KeyboardInterrupt")):
+                    return f"the FMU raised {text}"
+                continue
+            if msg and msg != "unknown error":
                 return msg.split(": ", 1)[-1] if msg.startswith(self.name) else msg
         return ""
 
@@ -737,7 +793,8 @@ class Master:
             for el in system.elements.values():
                 if el.source not in fmu_paths:
                     raise InputError(f"component '{el.name}': no FMU '{el.source}' available")
-                inst = FmuInstance(el.name, fmu_paths[el.source], self.log)
+                inst = FmuInstance(el.name, fmu_paths[el.source], self.log,
+                                   watched=physics_class(el.source) is None)
                 self.instances.append(inst)
                 self.by_name[el.name] = inst
         except Exception:

@@ -266,8 +266,12 @@ def run_tasks(tasks: list, jobs: int = 1, progress=None) -> list:
     out = []
     if jobs > 1 and len(tasks) > 1:
         import multiprocessing as mp
+        import os
         from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork")) as pool:
+
+        from ..cosim.faults import die_with_parent
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork"),
+                                 initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
             for item in pool.map(_task, tasks):
                 out.append(item)
                 if progress:

@@ -77,7 +77,11 @@ class PoolExecutor(SerialExecutor):
     def _make(self):
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
-        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=mp.get_context("fork"))
+
+        from ..cosim.faults import die_with_parent
+        # workers die with this process, however it ends (kill -9 too)
+        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=mp.get_context("fork"),
+                                         initializer=die_with_parent, initargs=(os.getpid(),))
 
     def map(self, fn, items, fmus: bool = True) -> list:
         from concurrent.futures.process import BrokenProcessPool

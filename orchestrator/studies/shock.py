@@ -270,8 +270,12 @@ def run_study(spec: ShockSpec, jobs: int = 1, progress=None) -> dict:
     out = {}
     if jobs > 1 and len(tasks) > 1:
         import multiprocessing as mp
+        import os
         from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork")) as pool:
+
+        from ..cosim.faults import die_with_parent
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork"),
+                                 initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
             results = pool.map(_one, tasks)
             for name, res, err in results:
                 out[variant_label(name)] = res if res is not None else err
