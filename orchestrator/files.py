@@ -51,11 +51,22 @@ def write_json(path: Path, obj) -> Path:
     return atomic_write(path, lambda p: p.write_text(to_json(obj) + "\n"))
 
 
+def csv_header(columns: list[str]) -> str:
+    """One CSV header line, each name quoted where RFC 4180 needs it (a comma, a quote, a
+    line break): a name from a user's FMU cannot shift the columns."""
+    import csv
+    import io
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow(
+        [" ".join(str(c).splitlines()) for c in columns])  # a header stays one line
+    return buf.getvalue()
+
+
 def write_csv(path: Path, columns: list[str], data) -> Path:
     import numpy as np
 
     def write(p):
-        np.savetxt(p, data, delimiter=",", header=",".join(columns), comments="", fmt="%.9g")
+        np.savetxt(p, data, delimiter=",", header=csv_header(columns), comments="", fmt="%.9g")
     return atomic_write(path, write)
 
 

@@ -108,7 +108,8 @@ def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumb
                                     time_column=time_column, f_low=f_low,
                                     select=_accelerations(path, skipped))
     names = [n for n, _ in specs] if specs else list(table.columns)
-    channels = {}
+    from stretcher_fmi.comfort.evaluate import g_unit
+    channels, notes = {}, []
     for name in dict.fromkeys(names):
         w = given.get(name)
         if w is None:
@@ -116,11 +117,17 @@ def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumb
                 w = comfort.get_weighting(comfort.default_weighting(name, posture))
             except InputError as exc:
                 raise InputError(str(exc), source=str(path)) from None
+        signal, unit = table.columns[name], g_unit(name)
+        if unit is not None:  # named in g: the figures are m/s², as every other channel's
+            signal = signal * unit[1]
+            notes.append(f"{name}: in {unit[0]} by its name, converted to m/s² "
+                         f"(× {unit[1]:g})")
         try:
-            channels[name] = comfort.summarize_channel(table.columns[name], table.fs, w,
-                                                       method, f_low=f_low)
+            channels[name] = comfort.summarize_channel(signal, table.fs, w, method, f_low=f_low)
         except InputError as exc:
             raise InputError(f"column {name!r}: {exc}", source=str(path)) from None
+        if unit is not None:
+            channels[name]["converted_from"] = unit[0]
     warnings = []
     need = min_duration(f_low)
     if table.duration < need:
@@ -132,7 +139,8 @@ def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumb
                         f"unresolved (left out of the band table and plot); a_w, VDV and "
                         f"MTVV are those of this {table.duration:.3g} s record")
     return {"fs": table.fs, "duration_s": table.duration, "channels": channels,
-            "total": _total(channels, posture), "skipped": skipped, "warnings": warnings}
+            "total": _total(channels, posture), "skipped": skipped, "warnings": warnings,
+            "notes": notes}
 
 
 def _total(channels: dict, posture: str) -> dict | None:
@@ -326,6 +334,8 @@ def run(args) -> int:
         print(json.dumps(result["channels"], indent=2, allow_nan=False))
     else:
         print(format_table(path, result, args.posture))
+    for note in result.get("notes", ()):
+        print(f"note: {note}", file=info)
     if result["skipped"]:
         print(f"skipped (not accelerations by name): {', '.join(result['skipped'])}", file=info)
     if not_drawn:

@@ -96,6 +96,10 @@ class DivergenceGuard(Observer):
         self._lim = lim
         self._abs = np.empty_like(lim)
         self._ok = np.empty(lim.shape, dtype=bool)
+        # with a user's FMU in the chain every step is checked: its first non-finite output
+        # is caught in the step it appears, before it spreads to the components it feeds
+        self._every = 1 if any(getattr(i, "watched", False) for i in master.instances) \
+            else self.every
 
     def sample(self, k, t, master):
         """Check every output against its bound, every `every` steps.
@@ -113,12 +117,19 @@ class DivergenceGuard(Observer):
         DivergenceError
             Naming the first signal that is non-finite or beyond its bound.
         """
-        if k % self.every:
+        if k % self._every:
             return
         Y = master.Y
         np.abs(Y, out=self._abs)
         np.less_equal(self._abs, self._lim, out=self._ok)  # False for NaN as well
         if not self._ok.all():
+            origin = self._origin(master)
+            if origin is not None:
+                inst, name = origin
+                raise DivergenceError(
+                    f"{name} is non-finite while every input of {inst.name} is finite: the "
+                    f"fault is in {inst.name} ({inst.path.name}), not in the coupling step",
+                    component=inst.name, call="fmi2GetReal", time=t)
             bad = int(np.argmin(self._ok))
             inst, name = self._names[bad]
             value = Y[bad]
@@ -126,6 +137,19 @@ class DivergenceGuard(Observer):
             raise DivergenceError(
                 f"{name} is {what}; step {master.h:g} s may be too large for stability, try "
                 f"a smaller step", component=inst.name, call="fmi2DoStep", time=t, names=("step",))
+
+    def _origin(self, master):
+        """(instance, output) of a non-finite output whose instance had only finite inputs:
+        where a NaN or inf came from (None: it came from no single component's inputs)."""
+        Y = master.Y
+        for inst in master.instances:
+            off = master.y_offset[inst.name]
+            block = Y[off:off + len(inst.out_names)]
+            finite = np.isfinite(block)
+            if finite.all() or not np.isfinite(inst.in_buf).all():
+                continue
+            return inst, inst.out_names[int(np.argmin(finite))]
+        return None
 
 
 @dataclass

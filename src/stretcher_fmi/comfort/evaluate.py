@@ -63,6 +63,29 @@ _NOT_ACCELERATION = re.compile(
     r"angle|rot|rotation|moment|torque)\d*$")
 
 
+STANDARD_GRAVITY = 9.80665  # m/s² per g (ISO 80000-3)
+# a column whose name ends in a unit of g holds g, not m/s²: converted, and said so
+_G_UNITS = {"g": STANDARD_GRAVITY, "mg": 1e-3 * STANDARD_GRAVITY}
+_UNIT_SUFFIX = re.compile(r"^[a-z][a-z0-9]*?_?a?_?[xyz]_(?P<unit>g|mg)$")
+
+
+def g_unit(name: str) -> tuple[str, float] | None:
+    """(unit, factor to m/s²) of an acceleration column named in g (deck_az_g,
+    Occupant.pelvis_ax_mg); None for one in m/s² (every name without such a suffix).
+
+    Parameters
+    ----------
+    name : str
+        Column name.
+
+    Returns
+    -------
+    tuple of (str, float) or None
+    """
+    mt = _UNIT_SUFFIX.match(channel_base(name))
+    return (mt.group("unit"), _G_UNITS[mt.group("unit")]) if mt else None
+
+
 def channel_base(name: str) -> str:
     """A column name without the FMU instance ('Occupant.deck_az' → 'deck_az') and without a
     ':label' suffix (shock.csv's 'deck_az:Damped'), in lower case.
