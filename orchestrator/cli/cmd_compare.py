@@ -5,7 +5,7 @@ from stretcher_fmi.errors import InputError, StretcherError
 
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_csv, write_json
-from .common import (add_output_arguments, add_scenario_arguments, error_line,
+from .common import (add_output_arguments, add_scenario_arguments, error_line, integer,
                      isolator_fmu_from_args, scenario_from_args)
 from .output import table
 
@@ -20,7 +20,7 @@ def register(sub) -> None:
                    help=f"variants to compare, any case (default all: "
                         f"{', '.join(ISOLATOR_VARIANTS)})")
     add_scenario_arguments(p, isolator=False)
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
+    p.add_argument("--jobs", type=integer, default=1, metavar="N",
                    help="run up to N variants at once (default 1); each runs in its own "
                         "process, so a crashing variant costs only itself")
     add_output_arguments(p, json="print the comparison as JSON")

@@ -8,7 +8,7 @@ from stretcher_fmi.errors import InputError
 
 from ..cosim.system import isolator_variant
 from ..files import ResultFolder, to_json, write_figure, write_json
-from .common import add_output_arguments, add_set_argument, decimal, parse_overrides
+from .common import add_output_arguments, add_set_argument, decimal, integer, parse_overrides
 from .output import table
 
 
@@ -34,9 +34,9 @@ def register(sub) -> None:
     p.add_argument("--only", action="store_true",
                    help="identify only the --var parameters (not the four default rates)")
     add_set_argument(p, "fixed Vehicle parameter (repeatable)", metavar="Vehicle.PARAM=VALUE")
-    p.add_argument("--seeds", type=int, default=3, metavar="N", help="GA repeats (default 3)")
-    p.add_argument("--pop", type=int, default=30, help="GA population (default 30)")
-    p.add_argument("--gens", type=int, default=25, help="GA generations (default 25)")
+    p.add_argument("--seeds", type=integer, default=3, metavar="N", help="GA repeats (default 3)")
+    p.add_argument("--pop", type=integer, default=30, help="GA population (default 30)")
+    p.add_argument("--gens", type=integer, default=25, help="GA generations (default 25)")
     p.add_argument("--no-polish", action="store_true",
                    help="skip the Nelder-Mead polish of each GA result")
     p.add_argument("--isolator", default="WireRope", metavar="NAME",

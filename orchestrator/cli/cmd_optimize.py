@@ -13,6 +13,10 @@ from .common import (
     add_jobs_arguments,
     add_output_arguments,
     add_set_argument,
+    decimal,
+    integer,
+    masses_list,
+    non_negative_int,
     parse_overrides,
     positive_float,
 )
@@ -51,16 +55,16 @@ def register(sub) -> None:
                         "worst case over them (static deflection at the heaviest); default "
                         "50,75,110 (the patients an ambulance stretcher carries), or the one "
                         "patient --set Occupant.patient_mass=KG names; --masses 75 for one")
-    p.add_argument("--quantile", type=float, default=None, metavar="Q",
+    p.add_argument("--quantile", type=decimal, default=None, metavar="Q",
                    help="with --masses: optimise the Q-quantile of the unfavourable tail "
                         "instead of the worst case (0 < Q <= 0.5; 0.5 = the median patient)")
-    p.add_argument("--pop", type=int, default=16, help="population size (default 16)")
-    p.add_argument("--gens", type=int, default=8, help="generations (default 8)")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--pop", type=integer, default=16, help="population size (default 16)")
+    p.add_argument("--gens", type=integer, default=8, help="generations (default 8)")
+    p.add_argument("--seed", type=non_negative_int, default=1, help="random seed (default 1)")
     p.add_argument("--screen", choices=["monolithic", "linear"], default=None,
                    help="evaluate candidates on a fast path (monolithic reference, or the chain "
                         "linearised at equilibrium); the best designs are re-run through the FMUs")
-    p.add_argument("--rerun", type=int, default=3, metavar="N",
+    p.add_argument("--rerun", type=integer, default=3, metavar="N",
                    help="designs re-run through the FMUs after a screen (default 3)")
     p.add_argument("--checkpoint", type=Path, default=None, metavar="FILE",
                    help="checkpoint written after every generation (default OUT/optimize.ckpt)")
@@ -92,14 +96,7 @@ def _limit(text: str) -> float:
 
 
 def _masses(text: str) -> tuple:
-    import argparse
-    try:
-        masses = tuple(float(m) for m in text.split(",") if m.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a comma list of masses in kg") from None
-    if not masses:
-        raise argparse.ArgumentTypeError("name at least one patient mass in kg")
-    return masses
+    return masses_list(text)
 
 
 def config_from_args(args):

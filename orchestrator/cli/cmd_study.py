@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from ..files import ResultFolder, to_json
-from .common import add_jobs_arguments, add_output_arguments
+from .common import add_jobs_arguments, add_output_arguments, decimal, non_negative_int
 
 STEPS = {"thesis": 14, "design": 11}  # progress() calls of each study
 
@@ -33,11 +33,11 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true",
                    help="reduced budget (short drives, tiny populations): a few minutes "
                         "(design: under 10 min with --jobs 2)")
-    p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
+    p.add_argument("--seed", type=non_negative_int, default=1, help="optimiser seed (default 1)")
     p.add_argument("--masses", default=None, metavar="KG,KG,...",
                    help="design: patient masses every design is judged over (default "
                         "50,75,110: the patients an ambulance stretcher carries)")
-    p.add_argument("--quantile", type=float, default=None, metavar="Q",
+    p.add_argument("--quantile", type=decimal, default=None, metavar="Q",
                    help="design: judge the Q-quantile of the unfavourable tail over the "
                         "patients instead of the worst case (0 < Q <= 0.5)")
     add_jobs_arguments(p, "local processes (default 1)",
@@ -58,11 +58,13 @@ def _design_inputs(args):
         return None, None
     if args.masses is None:
         return DEFAULT_MASSES, check_quantile(args.quantile)
+    import argparse
+
+    from .common import masses_list
     try:
-        masses = tuple(float(m) for m in args.masses.split(",") if m.strip())
-    except ValueError:
-        raise InputError(f"masses: '{args.masses}' is not a comma list of masses in kg",
-                         names=("masses",)) from None
+        masses = masses_list(args.masses)
+    except argparse.ArgumentTypeError as exc:
+        raise InputError(f"masses: {exc}", names=("masses",)) from None
     masses = check_masses(masses)
     q = check_quantile(args.quantile)
     if q is not None and len(masses) < 2:

@@ -20,6 +20,38 @@ def decimal(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' is not a plain decimal number") from None
 
 
+def integer(text: str) -> int:
+    """argparse type: a plain decimal integer (ASCII digits only: no '1_0', '١٢', '0x10')."""
+    import re
+    s = str(text).strip()
+    if not re.fullmatch(r"[+-]?[0-9]+", s):
+        raise argparse.ArgumentTypeError(f"'{text}' is not a plain whole number")
+    return int(s)
+
+
+def non_negative_int(text: str) -> int:
+    value = integer(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
+    return value
+
+
+def masses_list(text: str) -> tuple:
+    """argparse-style reading of 'KG,KG,...': plain decimals only (no '7_5', '١٢')."""
+    out = []
+    for item in str(text).split(","):
+        if not item.strip():
+            continue
+        try:
+            out.append(decimal(item))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not a comma list of kilograms "
+                                             f"('{item.strip()}' is not a plain decimal)") from None
+    if not out:
+        raise argparse.ArgumentTypeError("name at least one patient mass in kg")
+    return tuple(out)
+
+
 def positive_float(text: str) -> float:
     value = decimal(text)
     if not value > 0 or value == float("inf"):
@@ -112,7 +144,7 @@ def add_set_argument(p, help: str, metavar: str = "INSTANCE.PARAM=VALUE") -> Non
 
 def add_jobs_arguments(p: argparse.ArgumentParser, help: str, scheduler: str | None = None) -> None:
     """--jobs N local processes and, for the studies that scale out, --scheduler ADDRESS."""
-    p.add_argument("--jobs", type=int, default=1, metavar="N", help=help)
+    p.add_argument("--jobs", type=integer, default=1, metavar="N", help=help)
     if scheduler:
         p.add_argument("--scheduler", default=None, metavar="ADDRESS", help=scheduler)
 
