@@ -243,14 +243,41 @@ def isolator_curves_figure(curves: dict):
     return fig
 
 
+def _contract(args) -> int:
+    """--contract: the contract, and with --isolator-fmu the FMU checked against it; every
+    option it cannot honour (a scenario, a plot) is refused, never ignored."""
+    from ..cosim.scenario import DEFAULT_STEP
+    from .common import isolator_fmu_from_args
+    unused = [flag for flag, given in (
+        ("--set", bool(args.set)), ("--plot", args.plot is not None),
+        ("--isolator", args.isolator is not None), ("--system", args.system is not None),
+        ("--road", args.road != "gravel"), ("--speed", args.speed is not None),
+        ("--duration", args.duration != 60.0), ("--step", args.step != DEFAULT_STEP),
+        ("--algorithm", args.algorithm != "gauss-seidel")) if given]
+    if unused:
+        raise InputError(f"--contract lists what any isolator FMU must offer; it takes no "
+                         f"{', '.join(unused)} (without --contract: the parameters of that "
+                         f"system{' and the curves' if args.plot is not None else ''})")
+    fmu = isolator_fmu_from_args(args)
+    check = None
+    if fmu is not None:
+        from ..cosim.contract import require_isolator_fmu
+        warnings = require_isolator_fmu(fmu)  # a miss is one line, exit 2
+        check = {"fmu": fmu, "meets_contract": True, "warnings": warnings}
+    if args.json:
+        print(to_json({**contract_tables(), **({"check": check} if check else {})}))
+    else:
+        print_contract()
+        if check:
+            print(f"{Path(fmu).name}: meets the isolator contract"
+                  + "".join(f"\nwarning: {w}" for w in check["warnings"]))
+    return 0
+
+
 def main(args) -> int:
     from ..cosim.scenario import design_warnings, load_system, parameters_for
     if args.contract:
-        if args.json:
-            print(to_json(contract_tables()))
-        else:
-            print_contract()
-        return 0
+        return _contract(args)
     from ..studies.thesis import damped_optimum_note
     scenario = scenario_from_args(args)
     rows = parameter_table(scenario)
