@@ -11,21 +11,26 @@ from contextlib import suppress
 from datetime import datetime
 from pathlib import Path
 
-from stretcher_fmi.errors import InputError
+from stretcher_fmi.errors import InputError, WriteError
 
 
 def atomic_write(path: Path, write) -> Path:
     """Call ``write(tmp_path)`` and move the result onto ``path``. The temporary name is
     unique to this process and call, so concurrent writers never share one."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         write(tmp)
         os.replace(tmp, path)
+    except WriteError:
+        raise
+    except OSError as exc:  # a full disk is a failed run naming the file, not bad input
+        raise WriteError(f"cannot write {path}: {exc.strerror or exc}") from exc
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        with suppress(OSError):
+            if tmp.exists():
+                tmp.unlink()
     return path
 
 

@@ -19,7 +19,7 @@ import json
 import math
 from pathlib import Path
 
-from stretcher_fmi.errors import InputError
+from stretcher_fmi.errors import InputError, WriteError
 
 from .common import decimal
 
@@ -327,6 +327,8 @@ def run(args) -> int:
             plot, not_drawn = write_plot(result, plot, f"{path.name}: 1/3-octave spectra and "
                                                        "ISO 2631-1 Annex C comfort boundaries")
         except OSError as exc:  # the figures are extra: the evaluation stands without them
+            if isinstance(exc, WriteError) and args.plot:
+                raise  # a full disk: a failed write naming the file (exit 1)
             if args.plot:
                 raise InputError(f"--plot {wanted}: cannot write it: {exc.strerror or exc}") from None
             plot, unwritable = None, exc.strerror or str(exc)

@@ -115,8 +115,19 @@ def _write_plots(result, folder, summary: dict, clearance_mm) -> None:
     """The plots, then summary.json again listing them and no longer partial: a run stopped
     while plotting leaves a summary that says partial and lists only what exists."""
     from . import plots
-    plots.time_histories(result, folder.file("time_histories.png"), clearance_mm)
-    plots.psd_plot(result, folder.file("psd.png"))
-    summary.update(files=summary["files"] + ["time_histories.png", "psd.png"],
-                   partial=result.partial)
-    write_json(folder.file("summary.json"), summary)
+    listed = list(summary["files"])
+    written = list(listed)
+    try:
+        plots.time_histories(result, folder.file("time_histories.png"), clearance_mm)
+        written.append("time_histories.png")
+        plots.psd_plot(result, folder.file("psd.png"))
+        written.append("psd.png")
+    finally:  # files lists exactly what is there, also when a plot cannot be written
+        summary.update(files=written, partial=result.partial or len(written) < len(listed) + 2)
+        try:
+            write_json(folder.file("summary.json"), summary)
+        except OSError:  # the summary cannot say more: what it does not list goes
+            for name in set(written) - set(listed):
+                folder.file(name).unlink(missing_ok=True)
+            summary["files"] = listed
+            raise

@@ -7,6 +7,7 @@ one line on stderr (exit 2 for bad input, 1 for a failed run); ``--debug`` shows
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import re
 import sys
@@ -132,9 +133,18 @@ def _run_command(args, interrupt_exit_code) -> int:
         if args.debug:
             traceback.print_exc()
         msg = " ".join(str(exc).split())
+        if isinstance(exc, OSError) and exc.errno in WRITE_FAILURES:  # the machine's, not the input's
+            where = f"cannot write {exc.filename}: " if exc.filename else "cannot write: "
+            print(f"stretcher-fmi {args.command}: error: {where}{exc.strerror or msg}",
+                  file=sys.stderr)
+            return 1
         print(f"stretcher-fmi {args.command}: error: {msg}", file=sys.stderr)
         return 2
 
+
+# errors of writing that are the machine's state, not the user's input: a failed run (exit 1)
+WRITE_FAILURES = {getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EIO", "EROFS")
+                  if hasattr(errno, n)}
 
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE (13): what a shell reports for `yes | head`
 

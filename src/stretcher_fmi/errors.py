@@ -127,3 +127,17 @@ class SimulationError(StretcherError, RuntimeError):
 
 class DivergenceError(SimulationError):
     """A non-finite or runaway signal: suggests a smaller step."""
+
+
+class WriteError(StretcherError, OSError):
+    """A result file could not be written (a full disk, a quota, an I/O error): the run
+    failed, exit code 1, and the line names the file. An OSError, so code that tolerates a
+    file it cannot write still does.
+
+    Parameters
+    ----------
+    message : str
+        Which file and why.
+    """
+
+    exit_code = 1
