@@ -18,7 +18,12 @@ Checkpoint: after every generation the evaluations so far, the designs each gene
 asked for and the study's fingerprint are written atomically as JSON — data, never code.
 Resuming rebuilds the seeded pymoo algorithm and replays those generations from the stored
 results (no simulation), which puts it exactly where the uninterrupted run would be
-(evaluations are deterministic); a checkpoint that does not replay is refused.
+(evaluations are deterministic); a checkpoint that does not replay is refused. A checkpoint is
+a cache of work, not a source of truth: its evaluations must match the SHA-256 digest written
+with them, every stored result must have the shape and the types of an evaluation, and a
+sample of the replayed designs (the best of each objective and the newest, `verify_replay`)
+is evaluated again: a
+result that disagrees refuses the resume, naming the file and the design.
 With a screen (backend monolithic or linear) the best designs are re-run through the FMUs and
 reported side by side with their screened values.
 """
@@ -45,7 +50,7 @@ from .design_eval import (  # noqa: F401
 )
 
 PENALTY = 1e6
-CHECKPOINT_VERSION = 2  # 2: JSON replay log (1 was a pickle)
+CHECKPOINT_VERSION = 3  # 3: with the digest of its evaluations (2: without; 1 was a pickle)
 CHECKPOINT_FORMAT = "stretcher-fmi optimize checkpoint"
 @dataclass
 class OptimizeConfig:
@@ -231,11 +236,22 @@ def _json_default(obj):
     raise TypeError(f"{type(obj).__name__} is not JSON data")
 
 
+def _digest(fingerprint, evaluations, generations) -> str:
+    """SHA-256 over the canonical JSON of what a resume replays."""
+    import hashlib
+    text = json.dumps([fingerprint, evaluations, generations], sort_keys=True,
+                      default=_json_default, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def save_checkpoint(state: State, path: Path) -> None:
     from ..files import atomic_write
+    fingerprint = _plain(state.config.fingerprint())
+    evaluations, generations = _plain(state.evaluations), _plain(state.generations)
     doc = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-           "fingerprint": _plain(state.config.fingerprint()), "evaluations": state.evaluations,
-           "generations": state.generations, "wall_s": state.wall_s}
+           "fingerprint": fingerprint, "evaluations": evaluations,
+           "generations": generations, "wall_s": state.wall_s,
+           "digest": _digest(fingerprint, evaluations, generations)}
     text = json.dumps(doc, default=_json_default)  # NaN/inf kept: they round-trip exactly
     atomic_write(Path(path), lambda p: p.write_text(text))
 
@@ -247,9 +263,12 @@ def load_checkpoint(path: Path, config: OptimizeConfig) -> State:
                           names=("resume", "gens"))
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except RecursionError:
+        raise InputError(f"resume: cannot read checkpoint {path}: its JSON is nested too "
+                         f"deeply to be a checkpoint", names=("resume",)) from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"resume: cannot read checkpoint {path}: "
-                         f"{type(exc).__name__}: {exc}") from None
+                         f"{type(exc).__name__}: {exc}", names=("resume",)) from None
     if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT:
         raise bad("not a checkpoint of stretcher-fmi optimize (JSON with its format tag)")
     if doc.get("version") != CHECKPOINT_VERSION:
@@ -265,6 +284,13 @@ def load_checkpoint(path: Path, config: OptimizeConfig) -> State:
             isinstance(g, list) and all(isinstance(k, int) and 0 <= k < len(evaluations) for k in g)
             for g in generations)):
         raise bad("'generations' must list indices into 'evaluations'")
+    if doc.get("digest") != _digest(doc["fingerprint"], evaluations, generations):
+        raise bad("its evaluations do not match the digest written with them (edited after "
+                  "the run)")
+    for k, r in enumerate(evaluations):
+        why = _malformed(r, config)
+        if why:
+            raise bad(f"evaluation {k} ({_design_text(r['design'])}): {why}")
     wall = doc.get("wall_s", 0.0)
     state = State(config, _algorithm(config), evaluations, [],
                   float(wall) if isinstance(wall, (int, float)) else 0.0)
@@ -278,6 +304,96 @@ def load_checkpoint(path: Path, config: OptimizeConfig) -> State:
             raise bad(f"generation {n + 1} does not replay (edited, or from another version)")
         _tell(config, state, pop, ids)
     return state
+
+
+_NUMBER = (int, float)
+# an evaluation's keys and types (design_eval.evaluate), as a resume relies on them
+_EVAL_KEYS = {"ok": bool, "skipped": bool, "roads": dict, "static_mm": _NUMBER + (type(None),),
+              "clearance_mm": _NUMBER + (type(None),), "error": (str, type(None)),
+              "bump": (dict, type(None))}
+
+
+def _malformed(r: dict, config) -> str:
+    """Why a stored evaluation is not one (a missing key, a metric that is no number), or ''."""
+    for key, kind in _EVAL_KEYS.items():
+        if key not in r:
+            return f"no '{key}'"
+        if not isinstance(r[key], kind) or (kind is not bool and isinstance(r[key], bool)):
+            return f"'{key}' is a {type(r[key]).__name__}"
+    for name, v in r["design"].items():
+        if not isinstance(v, _NUMBER) or isinstance(v, bool):
+            return f"design value '{name}' is a {type(v).__name__}, not a number"
+    blocks = [(f"roads.{rd}", m) for rd, m in r["roads"].items()]
+    blocks += [("bump", r["bump"])] if r["bump"] is not None else []
+    for where, metrics in blocks:
+        if not isinstance(metrics, dict):
+            return f"'{where}' is a {type(metrics).__name__}, not a set of metrics"
+        for name, v in metrics.items():
+            if v is not None and (not isinstance(v, _NUMBER) or isinstance(v, bool)):
+                return f"metric {where}.{name} is a {type(v).__name__} ({v!r:.20}), not a number"
+    if r["ok"] and not r["skipped"]:
+        want = set(config.roads or ("gravel",))
+        if not want <= set(r["roads"]):
+            return f"no result for road(s) {', '.join(sorted(want - set(r['roads'])))}"
+    return ""
+
+
+def _design_text(design) -> str:
+    if not isinstance(design, dict):
+        return "no design"
+    return ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v!r}"
+                     for k, v in design.items())
+
+
+def _numbers(r: dict) -> dict:
+    """The figures of an evaluation a result is judged by (not its wall time)."""
+    out = {"static_mm": r.get("static_mm"), "ok": r.get("ok"), "skipped": r.get("skipped")}
+    for rd, m in (r.get("roads") or {}).items():
+        out.update({f"{rd}.{k}": v for k, v in m.items()})
+    for k, v in (r.get("bump") or {}).items():
+        out[f"bump.{k}"] = v
+    return out
+
+
+def verify_replay(state: State, executor, path: Path) -> list[int]:
+    """Evaluate a sample of the replayed designs again (the best feasible one of each
+    objective and the newest) and refuse the resume if any result disagrees with the checkpoint.
+
+    Returns
+    -------
+    list of int
+        The evaluation indices verified.
+
+    Raises
+    ------
+    InputError
+        A design whose stored result is not what it gives, naming the file and the design.
+    """
+    if not state.evaluations:
+        return []
+    config = state.config
+    best = []
+    ok = [k for k, r in enumerate(state.evaluations) if feasible(config, r)]
+    if ok:  # the best design of each objective: a faked figure that matters is one of them
+        F = np.array([objectives_and_constraints(config, state.evaluations[k])[0] for k in ok])
+        best = [ok[int(np.argmin(F[:, j]))] for j in range(F.shape[1])]
+    picks = list(dict.fromkeys(best + [len(state.evaluations) - 1]))
+    spec = state.config.spec()
+    again = executor.map(evaluate_task, [(state.evaluations[k]["design"], spec) for k in picks],
+                         fmus=spec.backend == "fmu")
+    for k, new in zip(picks, again):
+        old = state.evaluations[k]
+        a, b = _numbers(old), _numbers(new)
+        for key in sorted(set(a) | set(b)):
+            x, y = a.get(key), b.get(key)
+            both = isinstance(x, _NUMBER) and isinstance(y, _NUMBER)
+            same = (x == y) or (both and (math.isclose(x, y, rel_tol=1e-6, abs_tol=1e-9)
+                                          or (math.isnan(x) and math.isnan(y))))
+            if not same:
+                raise InputError(f"resume: {path}: design {_design_text(old['design'])} gives "
+                                 f"{key} = {y!r:.12}, the checkpoint says {x!r:.12} (edited, or "
+                                 f"from another version): not resumed", names=("resume",))
+    return picks
 
 
 def _tell(config, state: State, pop, ids: list[int]) -> None:
@@ -303,6 +419,7 @@ def optimize(config: OptimizeConfig, executor, checkpoint: Path | None = None,
         if checkpoint is None or not Path(checkpoint).exists():
             raise InputError(f"resume: no checkpoint file {checkpoint}", names=("resume",))
         state = load_checkpoint(checkpoint, config)
+        verify_replay(state, executor, checkpoint)
     else:
         state = State(config, _algorithm(config))
     algo, spec = state.algorithm, config.spec()
