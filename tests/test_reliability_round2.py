@@ -173,7 +173,7 @@ def test_an_edited_checkpoint_is_refused_and_an_intact_one_resumes(tmp_path, fmu
     doc["generations"][0] = list(reversed(doc["generations"][0]))  # not what the GA asked
     ckpt.write_text(json.dumps(doc))
     p = run_cli(*args, "--gens", "2", "--resume")
-    assert p.returncode == 2 and "does not replay" in p.stderr, p.stderr
+    assert p.returncode == 2 and "digest" in p.stderr, p.stderr
     ckpt.write_text(good)
     p = run_cli(*args, "--gens", "2", "--resume", "--json")
     assert p.returncode == 0, p.stderr

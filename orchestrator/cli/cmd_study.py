@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from ..files import ResultFolder, to_json
+from ..files import ResultFolder, to_json, write_json
 from .common import add_jobs_arguments, add_output_arguments, decimal, non_negative_int
 
 STEPS = {"thesis": 14, "design": 11}  # progress() calls of each study
@@ -97,6 +97,39 @@ def main(args) -> int:
                 study = run_thesis_study(args.quick, ex, args.seed, progress)
     finally:
         bar.close()
+    from ..cosim.faults import deferred_interrupt, interrupt_exit_code
+    if design and study.get("partial"):
+        return _partial_design(study, out, args.json)
+    with deferred_interrupt() as stop:  # a signal while the report is written waits for it
+        return _report(args, study, out, design, stop, interrupt_exit_code)
+
+
+def _partial_design(study: dict, out, as_json: bool) -> int:
+    """A study stopped after its verdicts: study.json with them, marked partial; the report
+    and its figures need the steps that did not run."""
+    from ..cosim.faults import interrupt_exit_code
+    from ..studies.design_report import verdicts
+    ver = verdicts(study)
+    write_json(out / "study.json", {**study, "verdicts": ver})
+    if as_json:
+        print(to_json({"partial": study["partial"], "verdicts": ver}))
+    else:
+        for cls, v in ver.items():
+            if v.get("variant") is None:
+                print(f"{cls}: no design ({v['why']})")
+                continue
+            target = "reported" if v["target_pct"] is None else f"target {v['target_pct']:g} %"
+            met = "" if v["target_pct"] is None else ("met" if v["met"] else "missed")
+            print(f"{cls}: {v['variant']}, worst η {v['worst_eta_pct']:.1f} % ({target}"
+                  f"{', ' + met if met else ''})")
+        print(f"PARTIAL: {study['partial']}; the verdicts above are final, the report and its "
+              f"figures were not written")
+    print(f"stretcher-fmi study: interrupted; verdicts kept in {out / 'study.json'} (marked "
+          f"partial)", file=sys.stderr)
+    return interrupt_exit_code()
+
+
+def _report(args, study, out, design, stop, interrupt_exit_code) -> int:
     if design:
         from ..studies.design_report import write_report
         res = write_report(study, out)
@@ -113,4 +146,8 @@ def main(args) -> int:
     else:
         print(summary)
         print(f"report: {res['report']}")
+    if stop.pending:
+        print("stretcher-fmi study: interrupted while the report was written; it was finished "
+              "first", file=sys.stderr)
+        return interrupt_exit_code()
     return 0

@@ -111,24 +111,33 @@ class DesignStudy:
                                                                    zip(candidates, specs)])):
             c["fmu"] = res
         recommended = self._recommend(candidates)
-        self.progress("sensitivity of the recommended designs (±20 % each parameter)")
-        for rec in recommended.values():
-            rec["sensitivity"] = self._sensitivity(rec, runs[rec["variant"]]["screen"])
-        self.progress("signals of the plots")
-        from .design_figures import design_detail
-        for rec in recommended.values():
-            mass = _limiting_mass(rec["fmu"])
-            rec["detail_mass"] = mass
-            rec["detail"] = design_detail(rec["variant"], rec["design"],
-                                          {"Occupant.patient_mass": mass},
-                                          duration=self.b.detail_duration, backend="monolithic")
-        semi = recommended.get("semi-active")
-        if semi is not None:
-            semi["passivity"] = self._passivity(semi)
-        return {"budget": self.b.__dict__, "seed": self.seed, "masses": list(self.masses),
-                "quantile": self.quantile, "targets": TARGETS, "limit_mm": LIMIT_MM,
-                "executor": self.ex.describe(), "runs": runs, "candidates": candidates,
-                "recommended": recommended}
+        study = {"budget": self.b.__dict__, "seed": self.seed, "masses": list(self.masses),
+                 "quantile": self.quantile, "targets": TARGETS, "limit_mm": LIMIT_MM,
+                 "executor": self.ex.describe(), "runs": runs, "candidates": candidates,
+                 "recommended": recommended, "partial": None}
+        # the verdicts stand from here on: a stop signal keeps them (marked partial)
+        step = "the sensitivity of the recommended designs"
+        try:
+            self.progress("sensitivity of the recommended designs (±20 % each parameter)")
+            for rec in recommended.values():
+                rec["sensitivity"] = self._sensitivity(rec, runs[rec["variant"]]["screen"])
+            step = "the signals of the plots"
+            self.progress("signals of the plots")
+            from .design_figures import design_detail
+            for rec in recommended.values():
+                mass = _limiting_mass(rec["fmu"])
+                rec["detail_mass"] = mass
+                rec["detail"] = design_detail(rec["variant"], rec["design"],
+                                              {"Occupant.patient_mass": mass},
+                                              duration=self.b.detail_duration,
+                                              backend="monolithic")
+            step = "the semi-active class's passivity check"
+            semi = recommended.get("semi-active")
+            if semi is not None:
+                semi["passivity"] = self._passivity(semi)
+        except KeyboardInterrupt:
+            study["partial"] = f"interrupted during {step}"
+        return study
 
     # ---- steps --------------------------------------------------------------------------
     def _candidates(self, runs) -> list[dict]:
