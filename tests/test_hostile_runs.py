@@ -408,7 +408,7 @@ def test_compare_interrupted_marks_the_partial_rows_and_keeps_the_finished(tmp_p
 
 def test_compare_interrupted_on_our_own_variants_marks_the_rows(tmp_path, fmu_paths):
     out = tmp_path / "c"
-    p = _start("compare", "Damped", "--duration", "60", "--no-plots", "--out", out, cwd=tmp_path)
+    p = _start("compare", "Damped", "--duration", "60", "--out", out, cwd=tmp_path)
     time.sleep(7.0)  # some seconds driven
     p.send_signal(signal.SIGTERM)
     stdout, err = p.communicate(timeout=60)
