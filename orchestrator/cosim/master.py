@@ -602,7 +602,8 @@ class FmuInstance:
             if msg.startswith("Fatal py exception"):
                 head, _, text = msg.partition("\n")
                 text = " ".join(text.split())
-                if text and not text.startswith(("FmuHang", "FmuAbort", "KeyboardInterrupt")):
+                if text and text != "unknown error" and \
+                        not text.startswith(("FmuHang", "FmuAbort", "KeyboardInterrupt")):
                     return f"the FMU raised {text}"
                 continue
             if msg and msg != "unknown error":
