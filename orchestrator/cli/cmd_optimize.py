@@ -157,8 +157,10 @@ def main(args) -> int:
     checkpoint = checkpoint or out / "optimize.ckpt"
     with make_executor(args.jobs, args.scheduler) as executor:
         rep = optimize(config, executor, checkpoint=checkpoint, resume=args.resume,
-                       progress=not args.json)
+                       progress=not args.json, keep_on_interrupt=True)
     rep["checkpoint"] = str(checkpoint)
+    if rep.get("interrupted"):  # the generations done are kept, marked partial
+        return _interrupted(rep, out, checkpoint, args.json)
     write_json(out / "optimize.json", rep)
     figures = write_plots(rep, out)
     if args.json:
@@ -169,6 +171,25 @@ def main(args) -> int:
             print(f"figure: {f}")
         print(f"results in {out}/")
     return 0 if rep["best"] else 1
+
+
+def _interrupted(rep: dict, out, checkpoint, as_json: bool) -> int:
+    import sys
+
+    from ..cosim.faults import deferred_interrupt, interrupt_exit_code
+    rep["partial"] = True
+    with deferred_interrupt():  # a second signal waits for the report
+        write_json(out / "optimize.json", rep)
+    if as_json:
+        print(to_json(rep))
+    else:
+        print_report(rep)
+        print(f"PARTIAL: interrupted after {rep['generations_done']} of "
+              f"{rep['config']['gens']} generations; the figures above are of those")
+        print(f"results in {out}/")
+    print(f"stretcher-fmi optimize: interrupted; {rep['generations_done']} generations kept in "
+          f"{checkpoint} (continue with --resume)", file=sys.stderr)
+    return interrupt_exit_code()
 
 
 def _fmt_design(design: dict) -> str:

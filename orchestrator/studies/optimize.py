@@ -409,11 +409,14 @@ def _tell(config, state: State, pop, ids: list[int]) -> None:
 
 def optimize(config: OptimizeConfig, executor, checkpoint: Path | None = None,
              resume: bool = False, progress: bool = False, stop_after: int | None = None,
-             rerun: bool = True) -> dict:
+             rerun: bool = True, keep_on_interrupt: bool = False) -> dict:
     """Run (or resume) the study; returns the report (see ``report``).
 
     stop_after: return after that many generations of this call (tests of resuming).
     rerun: re-run the best screened designs through the FMUs once complete.
+    keep_on_interrupt: a KeyboardInterrupt (a stop signal) returns the report of the
+    generations done (``interrupted`` True, ``complete`` False) instead of raising; the
+    checkpoint holds the same generations.
     """
     if resume:
         if checkpoint is None or not Path(checkpoint).exists():
@@ -426,6 +429,7 @@ def optimize(config: OptimizeConfig, executor, checkpoint: Path | None = None,
     index = {_key(r["design"]): k for k, r in enumerate(state.evaluations)}
     bar = _bar(config, len(state.generations), progress)
     done_here = 0
+    interrupted = False
     try:
         while algo.has_next():
             t0 = time.perf_counter()
@@ -447,8 +451,14 @@ def optimize(config: OptimizeConfig, executor, checkpoint: Path | None = None,
             done_here += 1
             if stop_after is not None and done_here >= stop_after and algo.has_next():
                 break
+    except KeyboardInterrupt:
+        if not keep_on_interrupt:
+            raise
+        interrupted = True
     finally:
         bar.close()
+    if interrupted:
+        return {**report(state, None, complete=False), "interrupted": True}
     return report(state, executor if rerun else None, complete=not algo.has_next())
 
 
