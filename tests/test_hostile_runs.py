@@ -302,7 +302,17 @@ CASES = [
      lambda t, f: ["compare", "Damped", "--isolator-fmu", str(f["Hang"]), *SHORT[:2], "--jobs",
                    "2", "--fmu-timeout", "2", "--out", str(t / "c")], 1, [],
      ["HangIso.fmu: FAILED: Isolator fmi2DoStep t=0.3 s: no answer within 2 s", "Damped "]),
+    ("run: a second --isolator-fmu",
+     lambda t, f: ["run", "--isolator-fmu", str(f["Raise"]), "--isolator-fmu", str(f["Nan"])], 2,
+     ["--isolator-fmu given twice"], []),
+    ("shock: a user FMU's hang bounded by --fmu-timeout",
+     lambda t, f: ["shock", "--isolator-fmu", str(f["Hang"]), "--fmu-timeout", "2", "--out",
+                   str(t / "s"), "--env:HANG_AT=0.05"], 1, [],
+     ["HangIso.fmu: FAILED: Isolator fmi2DoStep t=0.05 s: no answer within 2 s (--fmu-timeout)"]),
     # -- units: a column in g is converted, and said so
+    ("evaluate --column deck_az_g=Wk: converted too",
+     lambda t, f: ["evaluate", str(_g_csv(t)), "--no-plot", "--column", "deck_az_g=Wk"], 0, [],
+     ["note: deck_az_g: in g by its name, converted to m/s²"]),
     ("evaluate: columns named in g and mg",
      lambda t, f: ["evaluate", str(_g_csv(t)), "--no-plot"], 0, [],
      ["note: deck_az_g: in g by its name, converted to m/s² (× 9.80665)",
@@ -422,7 +432,9 @@ def test_compare_interrupted_on_our_own_variants_marks_the_rows(tmp_path, fmu_pa
     ["compare", "Damped", "--isolator-fmu", "{hang}", "--duration", "0.5", "--jobs", "2"],
     ["optimize", "--isolator", "Damped", "--var", "kz=2500:20000", "--pop", "4", "--gens", "1",
      "--duration", "20", "--max-static-mm", "150", "--jobs", "2"],
-], ids=["compare --jobs 2", "optimize --jobs 2"])
+    ["rig", "--input", "sine", "--freqs", "1:20:60", "--isolator", "Damped,WireRope,TwoStage",
+     "--jobs", "2"],
+], ids=["compare --jobs 2", "optimize --jobs 2", "rig --jobs 2"])
 def test_workers_die_with_a_parent_killed_outright(command, tmp_path, fmus, fmu_paths):
     args = [str(fmus["Hang"]) if a == "{hang}" else a for a in command]
     p = _start(*args, "--out", tmp_path / "o", cwd=tmp_path,
@@ -437,6 +449,26 @@ def test_workers_die_with_a_parent_killed_outright(command, tmp_path, fmus, fmu_
     p.kill()
     p.communicate(timeout=30)
     assert not _none_left(workers, within=5.0), "workers outlived a parent killed with SIGKILL"
+
+
+def test_a_sigterm_to_optimize_keeps_the_generations_done_and_they_resume(tmp_path, fmu_paths):
+    out = tmp_path / "o"
+    args = ["optimize", "--isolator", "Damped", "--var", "kz=2500:20000", "--var", "cz=100:2000",
+            "--objective", "efficiency-gravel", "--max-static-mm", "150", "--pop", "4",
+            "--duration", "2", "--screen", "linear", "--rerun", "0", "--jobs", "2", "--out", out]
+    p = _start(*args, "--gens", "50", cwd=tmp_path)
+    _wait_for(out / "optimize.ckpt", p)  # the first generation is done
+    workers = _descendants(p.pid)
+    p.send_signal(signal.SIGTERM)
+    stdout, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    rep = json.loads((out / "optimize.json").read_text())
+    assert rep["partial"] is True and rep["complete"] is False and rep["generations_done"] >= 1
+    assert "PARTIAL: interrupted after" in stdout and "--resume" in err
+    assert not _none_left(workers)
+    p = run_cli(*map(str, args), "--gens", str(rep["generations_done"] + 1), "--resume", "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["generations_done"] == rep["generations_done"] + 1
 
 
 STUDY = '''"""`stretcher-fmi study design` on a tiny budget: two classes, 2 s drives."""
