@@ -555,13 +555,20 @@ class FmuInstance:
     def free(self) -> None:
         """Best effort: fmi2Terminate if initialised (FMI allows it only then; a failed
         instance may refuse it), then fmi2FreeInstance."""
+        def call(name, fn):  # a user's FMU: bounded by the watchdog here too
+            if self.watched:
+                from .watchdog import watched_call
+                return watched_call(self.name, name, None, fn)
+            return fn()
+        # a stop signal while a user's FMU is freed stops that call only (the run's own
+        # interrupt check has it already): the results stand
         if self.initialized:
-            with suppress(Exception):
-                self.slave.terminate()
-        with suppress(Exception):
+            with suppress(Exception, KeyboardInterrupt):
+                call("fmi2Terminate", self.slave.terminate)
+        with suppress(Exception, KeyboardInterrupt):
             # fmi2FreeInstance only: fmpy's freeInstance also dlclose()s the library, and
             # unloading pythonfmu's native library while the interpreter lives is unsafe.
-            self.slave.fmi2FreeInstance(self.slave.component)
+            call("fmi2FreeInstance", lambda: self.slave.fmi2FreeInstance(self.slave.component))
 
     def _call(self, name, fn, t=None):
         from fmpy.fmi1 import FMICallException
