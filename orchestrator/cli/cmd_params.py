@@ -28,7 +28,8 @@ def register(sub) -> None:
                    help="also draw the isolator's quasi-static vertical force-deflection and "
                         "tangent stiffness curves per mount, as parameterised (QZS: working "
                         "range marked)")
-    p.set_defaults(func=main)
+    # what each option is when not given: --contract refuses the ones given
+    p.set_defaults(func=main, option_defaults={a.dest: a.default for a in p._actions})
 
 
 def parameter_table(scenario) -> list[dict]:
@@ -246,14 +247,11 @@ def isolator_curves_figure(curves: dict):
 def _contract(args) -> int:
     """--contract: the contract, and with --isolator-fmu the FMU checked against it; every
     option it cannot honour (a scenario, a plot) is refused, never ignored."""
-    from ..cosim.scenario import DEFAULT_STEP
     from .common import isolator_fmu_from_args
-    unused = [flag for flag, given in (
-        ("--set", bool(args.set)), ("--plot", args.plot is not None),
-        ("--isolator", args.isolator is not None), ("--system", args.system is not None),
-        ("--road", args.road != "gravel"), ("--speed", args.speed is not None),
-        ("--duration", args.duration != 60.0), ("--step", args.step != DEFAULT_STEP),
-        ("--algorithm", args.algorithm != "gauss-seidel")) if given]
+    defaults = args.option_defaults
+    unused = [f"--{dest.replace('_', '-')}" for dest in (
+        "set", "plot", "isolator", "system", "road", "speed", "duration", "step", "algorithm")
+        if dest in defaults and getattr(args, dest) != defaults[dest]]
     if unused:
         raise InputError(f"--contract lists what any isolator FMU must offer; it takes no "
                          f"{', '.join(unused)} (without --contract: the parameters of that "
