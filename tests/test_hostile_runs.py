@@ -48,6 +48,9 @@ BROKEN = {
              ("    def _d(self, i, a):",
               "    def _hang(self):\n        mark = os.environ.get('HANG_MARK')\n"
               "        if mark:\n            open(mark, 'w').close()\n"
+              "        if os.environ.get('HANG_DEAF'):  # as native code: no signal reaches it\n"
+              "            import signal\n"
+              "            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})\n"
               "        time.sleep(3600)\n\n    def _d(self, i, a):")],
     "Raise": [(_STEP, "if current_time >= 0.2:\n            raise RuntimeError('mount 3 "
                       "sensor lost at the test bench')\n        " + _STEP)],
@@ -298,6 +301,11 @@ CASES = [
      lambda t, f: ["run", "--isolator-fmu", str(f["Hang"]), *SHORT, "--fmu-timeout", "2",
                    "--out", str(t / "r"), "--env:HANG_IN=init"], 1,
      ["Isolator fmi2Instantiate", "no answer within 2 s"], []),
+    ("a hang no signal reaches ends the process after the grace",
+     lambda t, f: ["run", "--isolator-fmu", str(f["Hang"]), *SHORT, "--fmu-timeout", "1",
+                   "--out", str(t / "r"), "--env:HANG_DEAF=1"], 1,
+     ["Isolator fmi2DoStep t=0.3 s: no answer within 1 s (--fmu-timeout) and not "
+      "interruptible; stopped"], []),
     ("compare --jobs 2: a hang times out, the other variant is kept",
      lambda t, f: ["compare", "Damped", "--isolator-fmu", str(f["Hang"]), *SHORT[:2], "--jobs",
                    "2", "--fmu-timeout", "2", "--out", str(t / "c")], 1, [],

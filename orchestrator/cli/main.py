@@ -73,8 +73,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     from ..cosim.faults import install_stop_handlers, interrupt_exit_code
-    from ..cosim.watchdog import set_timeout
+    from ..cosim.watchdog import GIVE_UP, set_timeout
+    from ..files import release_all as _release
     set_timeout(getattr(args, "fmu_timeout", None))  # the bound of every user-FMU call
+    GIVE_UP.append(_release)  # a process the watchdog must end leaves its folders released
     install_stop_handlers()  # SIGTERM / SIGHUP stop a command as Ctrl-C does
     try:
         return _run_command(args, interrupt_exit_code)

@@ -12,7 +12,8 @@ records the call under way in the process's `WATCHDOG`:
   pythonfmu FMU turns it into an fmi2Fatal status); the call then fails with one line naming
   the component, the FMI function and the time. A call that does not come back within
   `GRACE` s of that (native code that never returns to Python) ends the process with that
-  line on stderr (exit 1): a hang is never unbounded.
+  line on stderr (exit 1), after the `GIVE_UP` hooks (the command's result folders are
+  released): a hang is never unbounded.
 - a stop signal (SIGINT, SIGTERM, SIGHUP) during such a call raises `FmuAbort` in it (a
   KeyboardInterrupt): the run stops there with the results so far, marked partial.
 
@@ -106,6 +107,11 @@ class Watchdog:
             while self.busy is busy and time.monotonic() - t0 < GRACE:
                 time.sleep(0.05)
             if self.busy is busy:  # native code that never returns: end the process
+                for hook in list(GIVE_UP):  # e.g. the command's result folders released
+                    try:
+                        hook()
+                    except Exception:  # noqa: BLE001 - the process ends anyway
+                        pass
                 component, call, t, _ = busy
                 at = f" t={t:g} s" if isinstance(t, (int, float)) else ""
                 sys.stderr.write(f"stretcher-fmi: error: {component} {call}{at}: no answer "
@@ -121,6 +127,7 @@ def _on_alarm(signum, frame):
 
 
 WATCHDOG = Watchdog()
+GIVE_UP: list = []  # called (from the watchdog thread) before the process ends itself
 
 
 def set_timeout(seconds: float | None) -> None:
