@@ -347,6 +347,8 @@ def test_hostile_case(name, make, code, err_parts, out_parts, tmp_path, fmus, fm
     for part in out_parts:
         assert part in p.stdout, (part, p.stdout)
     assert "smaller step" not in p.stderr + p.stdout or "NaN" not in name
+    if args[0] == "run" and code != 0:  # a failed run leaves no folder (and no lock) behind
+        assert not (tmp_path / "r").exists(), sorted(os.listdir(tmp_path / "r"))
     assert time.time() - t0 < 120
 
 
