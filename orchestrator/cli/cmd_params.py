@@ -26,7 +26,8 @@ def register(sub) -> None:
                    help="also draw the isolator's quasi-static vertical force-deflection and "
                         "tangent stiffness curves per mount, as parameterised (QZS: working "
                         "range marked)")
-    p.set_defaults(func=main)
+    # what each option is when not given: --contract refuses the ones given
+    p.set_defaults(func=main, option_defaults={a.dest: a.default for a in p._actions})
 
 
 def parameter_table(scenario) -> list[dict]:
@@ -244,14 +245,38 @@ def isolator_curves_figure(curves: dict):
     return fig
 
 
+def _contract(args) -> int:
+    """--contract: the contract, and with --isolator-fmu the FMU checked against it; every
+    option it cannot honour (a scenario, a plot) is refused, never ignored."""
+    from .common import isolator_fmu_from_args
+    defaults = args.option_defaults
+    unused = [f"--{dest.replace('_', '-')}" for dest in (
+        "set", "plot", "isolator", "system", "road", "speed", "duration", "step", "algorithm")
+        if dest in defaults and getattr(args, dest) != defaults[dest]]
+    if unused:
+        raise InputError(f"--contract lists what any isolator FMU must offer; it takes no "
+                         f"{', '.join(unused)} (without --contract: the parameters of that "
+                         f"system{' and the curves' if args.plot is not None else ''})")
+    fmu = isolator_fmu_from_args(args)
+    check = None
+    if fmu is not None:
+        from ..cosim.contract import require_isolator_fmu
+        warnings = require_isolator_fmu(fmu)  # a miss is one line, exit 2
+        check = {"fmu": fmu, "meets_contract": True, "warnings": warnings}
+    if args.json:
+        print(to_json({**contract_tables(), **({"check": check} if check else {})}))
+    else:
+        print_contract()
+        if check:
+            print(f"{Path(fmu).name}: meets the isolator contract"
+                  + "".join(f"\nwarning: {w}" for w in check["warnings"]))
+    return 0
+
+
 def main(args) -> int:
     from ..cosim.scenario import design_warnings, load_system, parameters_for
     if args.contract:
-        if args.json:
-            print(to_json(contract_tables()))
-        else:
-            print_contract()
-        return 0
+        return _contract(args)
     from ..studies.thesis import damped_optimum_note
     scenario = scenario_from_args(args)
     rows = parameter_table(scenario)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from ..files import ResultFolder, to_json
-from .common import add_jobs_arguments, add_output_arguments
+from ..files import ResultFolder, to_json, write_json
+from .common import add_jobs_arguments, add_output_arguments, decimal, non_negative_int
 
 STEPS = {"thesis": 14, "design": 11}  # progress() calls of each study
 
@@ -33,11 +33,11 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true",
                    help="reduced budget (short drives, tiny populations): a few minutes "
                         "(design: under 10 min with --jobs 2)")
-    p.add_argument("--seed", type=int, default=1, help="optimiser seed (default 1)")
+    p.add_argument("--seed", type=non_negative_int, default=1, help="optimiser seed (default 1)")
     p.add_argument("--masses", default=None, metavar="KG,KG,...",
                    help="design: patient masses every design is judged over (default "
                         "50,75,110: the patients an ambulance stretcher carries)")
-    p.add_argument("--quantile", type=float, default=None, metavar="Q",
+    p.add_argument("--quantile", type=decimal, default=None, metavar="Q",
                    help="design: judge the Q-quantile of the unfavourable tail over the "
                         "patients instead of the worst case (0 < Q <= 0.5)")
     add_jobs_arguments(p, "local processes (default 1)",
@@ -58,11 +58,13 @@ def _design_inputs(args):
         return None, None
     if args.masses is None:
         return DEFAULT_MASSES, check_quantile(args.quantile)
+    import argparse
+
+    from .common import masses_list
     try:
-        masses = tuple(float(m) for m in args.masses.split(",") if m.strip())
-    except ValueError:
-        raise InputError(f"masses: '{args.masses}' is not a comma list of masses in kg",
-                         names=("masses",)) from None
+        masses = masses_list(args.masses)
+    except argparse.ArgumentTypeError as exc:
+        raise InputError(f"masses: {exc}", names=("masses",)) from None
     masses = check_masses(masses)
     q = check_quantile(args.quantile)
     if q is not None and len(masses) < 2:
@@ -95,6 +97,39 @@ def main(args) -> int:
                 study = run_thesis_study(args.quick, ex, args.seed, progress)
     finally:
         bar.close()
+    from ..cosim.faults import deferred_interrupt, interrupt_exit_code
+    if design and study.get("partial"):
+        return _partial_design(study, out, args.json)
+    with deferred_interrupt() as stop:  # a signal while the report is written waits for it
+        return _report(args, study, out, design, stop, interrupt_exit_code)
+
+
+def _partial_design(study: dict, out, as_json: bool) -> int:
+    """A study stopped after its verdicts: study.json with them, marked partial; the report
+    and its figures need the steps that did not run."""
+    from ..cosim.faults import interrupt_exit_code
+    from ..studies.design_report import verdicts
+    ver = verdicts(study)
+    write_json(out / "study.json", {**study, "verdicts": ver})
+    if as_json:
+        print(to_json({"partial": study["partial"], "verdicts": ver}))
+    else:
+        for cls, v in ver.items():
+            if v.get("variant") is None:
+                print(f"{cls}: no design ({v['why']})")
+                continue
+            target = "reported" if v["target_pct"] is None else f"target {v['target_pct']:g} %"
+            met = "" if v["target_pct"] is None else ("met" if v["met"] else "missed")
+            print(f"{cls}: {v['variant']}, worst η {v['worst_eta_pct']:.1f} % ({target}"
+                  f"{', ' + met if met else ''})")
+        print(f"PARTIAL: {study['partial']}; the verdicts above are final, the report and its "
+              f"figures were not written")
+    print(f"stretcher-fmi study: interrupted; verdicts kept in {out / 'study.json'} (marked "
+          f"partial)", file=sys.stderr)
+    return interrupt_exit_code()
+
+
+def _report(args, study, out, design, stop, interrupt_exit_code) -> int:
     if design:
         from ..studies.design_report import write_report
         res = write_report(study, out)
@@ -111,4 +146,8 @@ def main(args) -> int:
     else:
         print(summary)
         print(f"report: {res['report']}")
+    if stop.pending:
+        print("stretcher-fmi study: interrupted while the report was written; it was finished "
+              "first", file=sys.stderr)
+        return interrupt_exit_code()
     return 0

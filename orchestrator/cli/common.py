@@ -21,6 +21,38 @@ def decimal(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' is not a plain decimal number") from None
 
 
+def integer(text: str) -> int:
+    """argparse type: a plain decimal integer (ASCII digits only: no '1_0', '١٢', '0x10')."""
+    import re
+    s = str(text).strip()
+    if not re.fullmatch(r"[+-]?[0-9]+", s):
+        raise argparse.ArgumentTypeError(f"'{text}' is not a plain whole number")
+    return int(s)
+
+
+def non_negative_int(text: str) -> int:
+    value = integer(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
+    return value
+
+
+def masses_list(text: str) -> tuple:
+    """argparse-style reading of 'KG,KG,...': plain decimals only (no '7_5', '١٢')."""
+    out = []
+    for item in str(text).split(","):
+        if not item.strip():
+            continue
+        try:
+            out.append(decimal(item))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not a comma list of kilograms "
+                                             f"('{item.strip()}' is not a plain decimal)") from None
+    if not out:
+        raise argparse.ArgumentTypeError("name at least one patient mass in kg")
+    return tuple(out)
+
+
 def positive_float(text: str) -> float:
     value = decimal(text)
     if not value > 0 or value == float("inf"):
@@ -60,11 +92,31 @@ def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) ->
                         "flag given beside it replaces the stored value and says so)")
 
 
+class Once(argparse.Action):
+    """An option that takes one value: given twice, it is refused (never the last silently)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if getattr(namespace, f"_seen_{self.dest}", False):
+            parser.error(f"{option_string} given twice; give it once")
+        setattr(namespace, f"_seen_{self.dest}", True)
+        setattr(namespace, self.dest, values)
+
+
 def add_isolator_fmu_argument(p) -> None:
-    p.add_argument("--isolator-fmu", default=None, metavar="FILE.fmu",
+    p.add_argument("--isolator-fmu", default=None, metavar="FILE.fmu", action=Once,
                    help="your own isolator FMU in the Isolator slot (checked against the "
                         "contract first: `stretcher-fmi params --contract`); --set "
                         "Isolator.X=... reaches its parameters")
+    add_fmu_timeout_argument(p)
+
+
+def add_fmu_timeout_argument(p) -> None:
+    from ..cosim.watchdog import DEFAULT_TIMEOUT
+    p.add_argument("--fmu-timeout", type=positive_float, default=DEFAULT_TIMEOUT, metavar="S",
+                   action=Once,
+                   help=f"longest FMI call of a user's FMU, in s (default {DEFAULT_TIMEOUT:g}): "
+                        f"a call that takes longer fails the run, naming the component, the "
+                        f"FMI function and the time")
 
 
 def add_variants_argument(p: argparse.ArgumentParser, default: str) -> None:
@@ -96,7 +148,7 @@ def add_set_argument(p, help: str, metavar: str = "INSTANCE.PARAM=VALUE") -> Non
 
 def add_jobs_arguments(p: argparse.ArgumentParser, help: str, scheduler: str | None = None) -> None:
     """--jobs N local processes and, for the studies that scale out, --scheduler ADDRESS."""
-    p.add_argument("--jobs", type=int, default=1, metavar="N", help=help)
+    p.add_argument("--jobs", type=integer, default=1, metavar="N", help=help)
     if scheduler:
         p.add_argument("--scheduler", default=None, metavar="ADDRESS", help=scheduler)
 
@@ -184,7 +236,7 @@ FLAGS = {
     "seed": "--seed", "screen": "--screen", "max_static_mm": "--max-static-mm",
     "resume": "--resume", "jobs": "--jobs", "scheduler": "--scheduler", "out": "--out",
     "fs": "--fs", "time_column": "--time-column", "columns": "--column",
-    "masses": "--masses", "quantile": "--quantile",
+    "masses": "--masses", "quantile": "--quantile", "fmu_timeout": "--fmu-timeout",
 }
 
 
