@@ -7,7 +7,7 @@ axis and its extra parameters differ. Force laws live in ``elements`` (pure func
 from .active import ActiveSkyhook
 from .adjustable import LevelledSemiActive, LevellingQZS
 from .base import IsolatorBase, STATIC_LOAD
-from .levelling import SelfLevelling
+from .selflevelling import SelfLevelling
 from .qzs import QuasiZeroStiffness
 from .variants import Damped, SemiActive, TwoStage, WireRope
 

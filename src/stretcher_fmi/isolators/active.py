@@ -34,7 +34,7 @@ from dataclasses import replace
 from ..component import Param, Port, State
 from .base import N, IsolatorBase
 from .elements import active_force_command, actuator_delivered_force
-from .levelling import SelfLevelling
+from .selflevelling import SelfLevelling
 from .variants import SemiActive
 
 _DEFAULTS = {"kz": 4000.0, "cz": 300.0}  # spring and damper (module docstring)

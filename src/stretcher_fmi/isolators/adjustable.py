@@ -60,7 +60,7 @@ from dataclasses import replace
 from ..component import Param
 from .base import N, common_params
 from .elements import qzs_force, skyhook_coefficient, valve_rate
-from .levelling import LEVEL_STATES, LevellingActuator, SelfLevelling, levelling_params
+from .selflevelling import LEVEL_STATES, LevellingActuator, SelfLevelling, levelling_params
 from .qzs import QuasiZeroStiffness
 from .variants import SKYHOOK_PARAMS, VALVE_STATES, SemiActive, skyhook_setup, valve_step
 
