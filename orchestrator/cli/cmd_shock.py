@@ -78,10 +78,10 @@ def build_spec(args):
 def main(args) -> int:
     from tqdm import tqdm
 
-    from ..studies.shock import prepare, run_study
+    from ..studies.shock import prepare_shock, run_study
     spec = build_spec(args)
     for v in spec.variants:
-        prepare(spec, v)  # every input error before any output
+        prepare_shock(spec, v)  # every input error before any output
     out = ResultFolder(args.out, "shock").claim().path
     bar = tqdm(total=len(spec.variants), desc="shock", unit="variant", file=sys.stderr,
                leave=False, disable=args.json or not sys.stderr.isatty())

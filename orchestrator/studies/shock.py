@@ -122,7 +122,7 @@ def _scenario(spec: ShockSpec, variant: str):
                     duration=spec.run_duration(), step=spec.step, overrides=overrides)
 
 
-def prepare(spec: ShockSpec, variant: str):
+def prepare_shock(spec: ShockSpec, variant: str):
     """(system, parameters, scenario): every input error surfaces here."""
     from ..cosim.scenario import load_system, parameters_for
     sc = _scenario(spec, variant)
@@ -232,7 +232,7 @@ def shock_figures(t, floor, deck, pelvis, dz, vz, contact, limiter) -> dict:
 def run_shock(spec: ShockSpec, variant: str) -> dict:
     """One variant: figures and the time histories (t, floor, deck, peak-mount dz)."""
     from ..cosim.scenario import user_fmu_paths
-    system, params, sc = prepare(spec, variant)
+    system, params, sc = prepare_shock(spec, variant)
     cols, data = simulate(system, params, sc.duration, sc.step, _signals(spec.base),
                           user_fmu_paths(sc))
     col = lambda s: data[:, cols.index(s)]  # noqa: E731
@@ -264,7 +264,7 @@ def run_study(spec: ShockSpec, jobs: int = 1, progress=None) -> dict:
     from ..cosim.fmu_build import ensure_fmus
     spec.check()
     for v in spec.variants:
-        prepare(spec, v)  # every input error before any run
+        prepare_shock(spec, v)  # every input error before any run
     ensure_fmus()
     tasks = [(spec, v) for v in spec.variants]
     out = {}

@@ -124,7 +124,7 @@ ROADS = ("gravel", "asphalt")
 
 
 @dataclass(frozen=True)
-class Budget:
+class ThesisBudget:
     name: str
     duration: float     # s per road drive
     pop: int            # linear-screen runs
@@ -134,8 +134,8 @@ class Budget:
     front_picks: int    # extra front points of the Damped map verified through the FMUs
 
 
-FULL = Budget("full", 20.0, 24, 16, 16, 12, 4)
-QUICK = Budget("quick", 5.0, 6, 2, 4, 1, 0)
+FULL = ThesisBudget("full", 20.0, 24, 16, 16, 12, 4)
+QUICK = ThesisBudget("quick", 5.0, 6, 2, 4, 1, 0)
 
 WIRE_VARS = ("Isolator.kz=3000:60000", "Isolator.kx,ky=5000:60000",
              "Isolator.mount1_dx,mount2_dx=0.4:0.95", "Isolator.-mount3_dx,-mount4_dx=0.4:0.95",
@@ -186,7 +186,7 @@ def envelope(rep: dict, road: str | None = None, points: int = 60) -> list[tuple
 
 
 class ThesisStudy:
-    def __init__(self, budget: Budget, executor, seed: int = 1, progress=None):
+    def __init__(self, budget: ThesisBudget, executor, seed: int = 1, progress=None):
         self.b, self.ex, self.seed = budget, executor, seed
         self.progress = progress or (lambda msg: None)
         self.runs: dict[str, dict] = {}
@@ -348,11 +348,11 @@ def shock_task(item, fmu_paths=None) -> dict:
     from stretcher_fmi.errors import StretcherError
 
     from .design_eval import fmu_step
-    from .shock import ShockSpec, prepare, run_shock
+    from .shock import ShockSpec, prepare_shock, run_shock
     variant, design, base = (*item, "vehicle")[:3]
     try:
         spec = ShockSpec(variants=[variant], overrides=dict(design), base=base)
-        spec.step = fmu_step(prepare(spec, variant)[2])
+        spec.step = fmu_step(prepare_shock(spec, variant)[2])
         res = run_shock(spec, variant)
     except (StretcherError, ArithmeticError, ValueError, RuntimeError) as exc:
         return {"ok": False, "error": " ".join(str(exc).split())}
@@ -371,6 +371,6 @@ def fmu_eta(f: dict, road: str) -> float:
     return r["roads"][road]["efficiency_pct"]
 
 
-__all__ = ["run_thesis_study", "ThesisStudy", "Budget", "FULL", "QUICK", "THESIS", "READINGS",
+__all__ = ["run_thesis_study", "ThesisStudy", "ThesisBudget", "FULL", "QUICK", "THESIS", "READINGS",
            "SENSITIVITY", "C_TOTAL",
            "best_within", "least_static_for", "envelope", "archive", "worst", "fmu_eta"]
