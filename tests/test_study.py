@@ -38,16 +38,16 @@ def test_study_thesis_quick(tmp_path, fmu_paths):
     printed = json.loads(p.stdout)
     md = (out / "report.md").read_text()
     for heading in ("## 1. Baseline", "## 2. Wire-rope-only", "## 3. Spring + damper",
-                    "## 4. Two-stage", "## 5. Semi-active", "## 6. Issue 9", "## 7. Shock",
-                    "## Checks"):
+                    "## 4. Two-stage", "## 5. Semi-active", "## 6. Quasi-zero-stiffness",
+                    "## 7. Shock", "## Checks"):
         assert heading in md
     assert "ASSUMED" in md  # says why our figures differ
     for png in ("deflection_vs_efficiency.png", "fronts.png", "shock.png"):
         assert (out / png).stat().st_size > 10_000
     study = json.loads((out / "study.json").read_text())
     steps = {f["step"] for f in study["finalists"]}
-    assert steps == {"baseline", "wire_rope", "damped", "two_stage", "semi_active", "issue9",
-                     "readings"}
+    assert steps == {"baseline", "wire_rope", "damped", "two_stage", "semi_active",
+                     "qzs_selflevelling", "readings"}
     assert {f["variant"] for f in study["finalists"]} >= {
         "WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling"}
     # the shock table of the report holds each finalist's computed shock figures, and the
@@ -82,9 +82,9 @@ def test_study_thesis_quick(tmp_path, fmu_paths):
     thesis = next(f for f in study["finalists"] if f["label"] == "thesis damped design")
     g = 9.81 * (40 + 75) / 4
     assert thesis["fmu"]["static_mm"] == pytest.approx(g / 2737.0 * 1e3, rel=2e-3)  # W/K
-    assert set(study["checks"]) == {"least_static_for_30pct", "semi_active_vs_passive", "issue9",
-                                    "thesis_comparison", "readings", "sensitivity",
-                                    "sensitivity_defaults"}
+    assert set(study["checks"]) == {"least_static_for_30pct", "semi_active_vs_passive",
+                                    "qzs_selflevelling", "thesis_comparison", "readings",
+                                    "sensitivity", "sensitivity_defaults"}
     assert printed == study["checks"]  # --json prints the checks the report is built on
     _thesis_table(md, study, printed)
 

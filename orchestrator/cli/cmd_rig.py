@@ -1,4 +1,4 @@
-"""`stretcher-fmi rig`: the isolator + occupant chain on a virtual shaker table (issue 5).
+"""`stretcher-fmi rig`: the isolator + occupant chain on a virtual shaker table.
 
 Stepped sine or random floor motion along one axis; transmissibility deck/floor and
 pelvis/floor with phase, resonance, isolation onset and the SEAT value, per isolator variant

@@ -1,4 +1,4 @@
-"""`stretcher-fmi shock`: bump or pit through the vehicle, per isolator variant (issue 5).
+"""`stretcher-fmi shock`: bump or pit through the vehicle, per isolator variant.
 
 Writes shock.json, shock.csv (time histories) and shock_time_histories.png (floor vs deck
 acceleration and the relative displacement of the most deflected mount, per variant).

@@ -272,7 +272,7 @@ def _route(environment, instance, status, category, message):
 
 
 class FastCalls(NamedTuple):
-    """The per-step FMI calls of one instance, prebuilt on its current buffers (issue 7).
+    """The per-step FMI calls of one instance, prebuilt on its current buffers.
 
     Each call is a raw function and its prebuilt first arguments, called as below (no
     wrapper in between: a lambda or functools.partial around each call costs a few % of
@@ -602,7 +602,7 @@ class GaussSeidel:
     what the observers record at t + h is consistent with the inputs at t + h (formed with
     the extrapolated inputs instead, the deck a_w,z reads (ωh)² high: +2.9 % at 5 ms).
     ``prepare`` flattens that order into lists of each instance's FastCalls, so a step runs
-    no per-instance Python method and no wrapper around an FMI call (issue 7)."""
+    no per-instance Python method and no wrapper around an FMI call."""
 
     name = "gauss-seidel"
 

@@ -1,5 +1,5 @@
 """One isolator design evaluated on the study roads: the unit of work of `optimize` and
-`study` (issue 6), shipped to process-pool or Dask workers by ``scaleout``.
+`study`, shipped to process-pool or Dask workers by ``scaleout``.
 
 A design is {"Instance.param": value} on top of the scenario's fixed overrides. Per design:
 
@@ -34,7 +34,7 @@ roads: the lowest efficiency, the highest a_w, VDV or stroke. Patient metrics be
 deck's: pelvis a_w (Wk) and its isolation efficiency against the floor, head a_w (Wj, ISO
 2631-1 Table 2 for a recumbent person); "power" is the mean actuator power (0 W passive).
 
-Robust evaluation (issue 18): with ``EvalSpec.masses`` every design is driven once per patient
+Robust evaluation: with ``EvalSpec.masses`` every design is driven once per patient
 mass and each metric is its worst case (or a stated quantile) over them (``robust``).
 """
 from __future__ import annotations

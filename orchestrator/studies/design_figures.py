@@ -1,4 +1,4 @@
-"""The figures of the design study (issue 18 item 4): what each recommended design does, and
+"""The figures of the design study: what each recommended design does, and
 where every evaluated design lies against the targets.
 
 ``design_detail``: one design driven on each random road and the default bump through

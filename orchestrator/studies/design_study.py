@@ -1,4 +1,4 @@
-"""`study design`: which stretcher support holds for every patient (issue 18).
+"""`study design`: which stretcher support holds for every patient.
 
 An ambulance carries patients of 50 to 110 kg on gravel and on asphalt, over bumps. Per class
 of support (passive, adjustable passive, semi-active, active) every variant of the class is

@@ -1,5 +1,5 @@
 """GA identification of the vehicle's suspension from measured axle and floor signals
-(issue 6, item 2; the thesis identified its ADAMS model's suspension with a GA, then drove it
+(the thesis identified its ADAMS model's suspension with a GA, then drove it
 with 4 measured axle-head signals: model error 8.267 % and 7.611 % on its two roads).
 
 Data: one CSV with ``time``, the 4 axle-head channels ``fl fr rl rr`` (excitation, as

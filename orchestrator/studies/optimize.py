@@ -1,4 +1,4 @@
-"""Isolator design optimisation (issue 6, item 1): design variables, objectives and
+"""Isolator design optimisation: design variables, objectives and
 constraints over ``design_eval.evaluate`` (optionally robust: over several patient masses,
 their worst case or a stated quantile, ``robust``), solved by pymoo's GA (one objective) or NSGA-II
 (several, a Pareto front), resumable from a checkpoint.

@@ -1,4 +1,4 @@
-"""Virtual shaker-rig study (issue 5): transmissibility of isolator variants from time-domain
+"""Virtual shaker-rig study: transmissibility of isolator variants from time-domain
 runs of Rig (as instance "Vehicle") <-> Isolator <-> Occupant.
 
 Stepped sine: every frequency is its own run. The Rig fades the sine in over 2 periods, the

@@ -1,4 +1,4 @@
-"""Signal analysis of shaker-rig runs (issue 5): stepped-sine projection, Welch H1,
+"""Signal analysis of shaker-rig runs: stepped-sine projection, Welch H1,
 resonance, isolation onset, SEAT value, and the analytic floor spectrum of a road.
 
 Stepped sine (ISO 10326-1 style steady-state amplitude ratio): over a window of an integer
@@ -34,7 +34,7 @@ elevation of wheel w (rate input vz = iω·z included):
     a = h_fl + h_rl e^{−iωτ},  b = h_fr + h_rr e^{−iωτ},
     G_floor = G_z·(|a|² + |b|² + 2ρ·Re(a·b̄)).
 It leaves out the stretcher's own reaction on the floor (115 kg on a 2.7 t body) and the
-tyre lift-off; the report of issue 5 gives its agreement with a simulated gravel run.
+tyre lift-off.
 """
 from __future__ import annotations
 

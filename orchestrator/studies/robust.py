@@ -1,4 +1,4 @@
-"""Robust evaluation (issue 18, item 1): one design judged over a set of conditions.
+"""Robust evaluation: one design judged over a set of conditions.
 
 A stretcher carries patients of 50 to 110 kg; a design is only as good as its worst patient.
 ``design_eval.evaluate`` with ``EvalSpec.masses`` drives the design once per patient mass (the
@@ -24,7 +24,7 @@ import numpy as np
 
 from stretcher_fmi.errors import InputError
 
-DEFAULT_MASSES = (50.0, 75.0, 110.0)  # kg, the patients an ambulance stretcher carries (issue 18)
+DEFAULT_MASSES = (50.0, 75.0, 110.0)  # kg, the patients an ambulance stretcher carries
 
 # metric key -> +1 larger is better, −1 smaller is better, 0 summed (counts)
 ROAD_SENSE = {"efficiency_pct": +1, "pelvis_efficiency_pct": +1, "aw_floor": -1, "aw_deck": -1,

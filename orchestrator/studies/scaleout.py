@@ -1,4 +1,4 @@
-"""Where design evaluations run (issue 6, item 4): this process, a local process pool
+"""Where design evaluations run: this process, a local process pool
 (``--jobs N``) or a Dask distributed cluster (``--scheduler ADDRESS``).
 
 Every executor has ``map(fn, items) -> list`` in the order of ``items``, with

@@ -1,4 +1,4 @@
-"""Fast evaluation paths for design studies (issue 6): screens, not the reference.
+"""Fast evaluation paths for design studies: screens, not the reference.
 
 Two ways to get the recorded signals of one drive without the FMUs, both driven by the same
 Road physics (same seed, same profile) as the co-simulation:

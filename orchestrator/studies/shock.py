@@ -1,4 +1,4 @@
-"""Shock study on a bump or a pit (issue 5; the thesis's Simulink shock analysis).
+"""Shock study on a bump or a pit (the thesis's Simulink shock analysis).
 
 base "vehicle" (default): Road (road_type 1 bump / 2 pit, both tracks) -> Vehicle <->
 Isolator <-> Occupant, the default system. The obstacle starts BUMP_START = 1 m of travel

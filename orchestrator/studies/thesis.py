@@ -1,4 +1,4 @@
-"""`study thesis`: the thesis's design sequence as one repeatable run (issue 6, item 3).
+"""`study thesis`: the thesis's design sequence as one repeatable run.
 
 Steps (the thesis's order; each is an ``optimize`` run on a screen, see below):
 1. baseline: the default WireRope mounts on gravel and asphalt;
@@ -10,11 +10,11 @@ Steps (the thesis's order; each is an ``optimize`` run on a screen, see below):
    the least static deflection reaching 30 % on both roads are read;
 4. the four two-stage schemes (TwoStage arrangement 1..4), the same mapping each;
 5. semi-active (SemiActive skyhook) within 30 mm;
-6. issue 9's QuasiZeroStiffness (within 30 mm) and SelfLevelling (levelled height);
+6. QuasiZeroStiffness (within 30 mm) and SelfLevelling (levelled height);
 7. shock study of the finalists with ``shock_study`` (the `shock` command's definitions:
    50 mm half-sine bump, 0.5 m long, 30 km/h): peak accelerations, shock efficiency, peak
    relative displacement, settling time, limiter contacts;
-8. the thesis, number by number (issue 19): its figures beside ours (thesis_report), the
+8. the thesis, number by number: its figures beside ours (thesis_report), the
    readings of what it leaves open driven side by side (``READINGS``: K and C per mount or in
    total, the two-stage arrangement and damper, the shock efficiency's definition), its own
    optimisations re-run in our model (K and C of the damped scheme on gravel, C at its K, the
@@ -48,7 +48,7 @@ TARGET = 30.0
 LIMIT_MM = 30.0
 C_TOTAL = THESIS["damped"]["cz"] / 4.0  # the thesis's C for the whole support, per mount
 
-# Readings of what the thesis leaves open (issue 19): each is driven through the FMU chain and
+# Readings of what the thesis leaves open: each is driven through the FMU chain and
 # the one closest to the thesis's own figures is the variant's default (marked "default").
 # (group, label, variant, design); arrangements 2 and 4 behave as 1 and 3 under the patient's
 # weight (a mount never extends past its free length), so they are not driven again.
@@ -77,7 +77,7 @@ READINGS = (
 DAMPED_DEFAULT = READINGS[0][3]
 TWO_STAGE_DEFAULT = READINGS[4][3]
 
-# One-at-a-time changes of our assumed parameters (issue 19 item 3), each from the defaults;
+# One-at-a-time changes of our assumed parameters, each from the defaults;
 # a per-road dict applies to that road only (the roads are presets of class and speed).
 SENSITIVITY = (
     ("vehicle: sprung mass 2700 -> 3500 kg", {"Vehicle.sprung_mass": 3500.0}),
@@ -250,14 +250,15 @@ class ThesisStudy:
         self._best_final(rep, "semi-active best within 30 mm", "semi_active", "SemiActive", LIMIT_MM)
         rep = self._opt("qzs", "QuasiZeroStiffness", QZS_VARS, "efficiency", LIMIT_MM,
                         "monolithic", nonlinear=True)
-        q = self._best_final(rep, "QZS best within 30 mm", "issue9", "QuasiZeroStiffness", LIMIT_MM)
+        q = self._best_final(rep, "QZS best within 30 mm", "qzs_selflevelling",
+                             "QuasiZeroStiffness", LIMIT_MM)
         if q is not None:  # the best linear passive at the QZS design's own static deflection
             e = best_within(self.runs["damped"], q["static_mm"])
             if e:
-                self._final("damped best at the QZS's static deflection", "issue9", "Damped",
-                            e["design"], e)
+                self._final("damped best at the QZS's static deflection", "qzs_selflevelling",
+                            "Damped", e["design"], e)
         rep = self._opt("self_levelling", "SelfLevelling", SL_VARS, "efficiency", LIMIT_MM, "linear")
-        self._best_final(rep, "self-levelling best", "issue9", "SelfLevelling", LIMIT_MM)
+        self._best_final(rep, "self-levelling best", "qzs_selflevelling", "SelfLevelling", LIMIT_MM)
         self._thesis_optimisations()
         for group, label, variant, design in READINGS:
             self._final(f"reading: {label}", "readings", variant, dict(design))

@@ -1,5 +1,5 @@
-"""The `study thesis` report: report.md, study.json and the figures (issue 6 item 3, issue 9
-item 4). Every table gives our FMU figure beside the screened one and the thesis's figure."""
+"""The `study thesis` report: report.md, study.json and the figures. Every
+table gives our FMU figure beside the screened one and the thesis's figure."""
 from __future__ import annotations
 
 import math
@@ -75,7 +75,7 @@ def write_report(study: dict, out: Path) -> dict:
     figs = {"deflection": deflection_chart(study, out / "deflection_vs_efficiency.png"),
             "fronts": fronts_chart(study, out / "fronts.png"),
             "shock": shock_chart(study, out / "shock.png")}
-    checks = issue_checks(study)
+    checks = variant_checks(study)
     checks.update(thesis_checks(study))
     md = markdown(study, checks)
     (out / "report.md").write_text(md)
@@ -97,7 +97,7 @@ def _best_fmu(study, variants, limit=LIMIT_MM):
     return max(cand, key=lambda f: min(fmu_eta(f, r) for r in ROADS))
 
 
-def issue_checks(study: dict) -> dict:
+def variant_checks(study: dict) -> dict:
     runs = study["runs"]
     out = {"least_static_for_30pct": {}}
     for name in MAPS:
@@ -123,19 +123,19 @@ def issue_checks(study: dict) -> dict:
                                          (x is None) or all(fmu_eta(semi, r) > fmu_eta(x, r)
                                                             for r in ROADS)
                                          for x in (bp, bq)))}
-    issue9 = {}
+    qzs_selflevelling = {}
     dam = [f for f in study["finalists"] if f["variant"] == "Damped" and (f.get("fmu") or {}).get("ok")]
     for v in ("QuasiZeroStiffness", "SelfLevelling"):
         f = _best_fmu(study, (v,))
         if f is None:
-            issue9[v] = None
+            qzs_selflevelling[v] = None
             continue
         s = max(f["fmu"]["static_mm"], 0.0)
         same = [d for d in dam if d["fmu"]["static_mm"] <= max(s, 1e-9) + 0.05]
         ref = max(same, key=lambda d: min(fmu_eta(d, r) for r in ROADS)) if same else None
         at30 = _best_fmu(study, ("Damped",))
         scr = best_within(runs["damped"], s) if "damped" in runs else None
-        issue9[v] = {"design": fig(f), "linear_passive_same_static_fmu": fig(ref),
+        qzs_selflevelling[v] = {"design": fig(f), "linear_passive_same_static_fmu": fig(ref),
                      "linear_passive_same_static_screen": None if scr is None else {
                          "static_mm": scr["static_mm"], **{f"eta_{r}": scr[f"efficiency-{r}"]
                                                            for r in ROADS}},
@@ -144,7 +144,7 @@ def issue_checks(study: dict) -> dict:
                          fmu_eta(f, r) > fmu_eta(ref, r) for r in ROADS)),
                      "beats_best_within_30mm": bool(at30 is None or all(
                          fmu_eta(f, r) > fmu_eta(at30, r) for r in ROADS))}
-    out["issue9"] = issue9
+    out["qzs_selflevelling"] = qzs_selflevelling
     return out
 
 
@@ -186,8 +186,8 @@ def markdown(study: dict, checks: dict) -> str:
     L += _table([_row(f) for f in _step(study, "two_stage")])
     L += ["## 5. Semi-active (skyhook) within 30 mm", "", "Thesis: not studied.", ""]
     L += _table([_row(f) for f in _step(study, "semi_active")])
-    L += ["## 6. Issue 9: quasi-zero-stiffness and self-levelling", ""]
-    L += _table([_row(f) for f in _step(study, "issue9")])
+    L += ["## 6. Quasi-zero-stiffness and self-levelling", ""]
+    L += _table([_row(f) for f in _step(study, "qzs_selflevelling")])
     L += ["![static deflection vs efficiency](deflection_vs_efficiency.png)", ""]
     s = th["shock"]
     L += ["## 7. Shock study of the finalists (50 mm half-sine bump, 0.5 m, 30 km/h)", "",
@@ -214,7 +214,7 @@ def markdown(study: dict, checks: dict) -> str:
 
 
 def _checks_md(c: dict) -> list[str]:
-    L = ["## Checks (issues 6 and 9)", ""]
+    L = ["## Checks", ""]
     for name, e in c["least_static_for_30pct"].items():
         L.append(f"- {name}: least static deflection reaching {TARGET:g} % on both roads "
                  + (f"(screen): {e['static_mm']:.1f} mm ({_design(e['design'])}; η "
@@ -230,7 +230,7 @@ def _checks_md(c: dict) -> list[str]:
              f"Semi-active beats the linear passive designs: "
              f"{'yes' if s['semi_beats_linear_passive'] else 'NO'}; every passive design incl. "
              f"QZS: {'yes' if s['semi_beats_every_passive'] else 'NO'}.")
-    for v, r in c["issue9"].items():
+    for v, r in c["qzs_selflevelling"].items():
         if r is None:
             L.append(f"- {v}: no feasible design found")
             continue
@@ -254,7 +254,7 @@ def _plt():
 
 
 def deflection_chart(study: dict, path: Path) -> Path:
-    """Issue 9 item 4: every variant's designs, static deflection against η, per road."""
+    """Every variant's designs, static deflection against η, per road."""
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.2), sharey=True)
     for ax, road in zip(axes, ROADS):
@@ -285,7 +285,7 @@ def deflection_chart(study: dict, path: Path) -> Path:
 
 
 def fronts_chart(study: dict, path: Path) -> Path:
-    """Issue 6: the front of η on both roads against static deflection, Damped and TwoStage."""
+    """The front of η on both roads against static deflection, Damped and TwoStage."""
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(13, 5), sharey=True)
     for ax, road in zip(axes, ROADS):
@@ -332,7 +332,7 @@ def shock_chart(study: dict, path: Path) -> Path:
 
 
 
-# ---- issue 19: the thesis, number by number ------------------------------------------------
+# ---- the thesis, number by number ----------------------------------------------------------
 
 # (key, the thesis's statement): one row of the comparison per quantitative statement
 STATEMENTS = (
@@ -599,5 +599,5 @@ def thesis_markdown(study: dict, checks: dict) -> list[str]:
     return L
 
 
-__all__ = ["write_report", "issue_checks", "markdown", "comparison_rows", "reading_rows",
+__all__ = ["write_report", "variant_checks", "markdown", "comparison_rows", "reading_rows",
            "sensitivity_rows", "STATEMENTS"]

@@ -1,5 +1,5 @@
 """Monolithic reference: the default chain Road -> Vehicle <-> Isolator <-> Occupant as ONE
-ODE system, solved by scipy (issue 3, item 4). Tests use it to measure the coupling error of
+ODE system, solved by scipy. Tests use it to measure the coupling error of
 the fixed-step co-simulation.
 
 Same physics, no FMI: every component is the physics class the FMU wraps, built with the

@@ -1,4 +1,4 @@
-"""ActiveSkyhook isolator (issue 18, item 3): the ideal active-force isolator, the upper bound.
+"""ActiveSkyhook isolator: the ideal active-force isolator, the upper bound.
 
 Per mount, along local z: SelfLevelling's levelled soft spring kz and damper cz, plus a force
 actuator between floor and deck. With l the local z extension from the levelled state, l̇ its

@@ -1,4 +1,4 @@
-"""Adjustable and combined isolators for a range of patients (issue 18, item 2).
+"""Adjustable and combined isolators for a range of patients.
 
 LevellingQZS ("adjustable passive"). The QuasiZeroStiffness mechanism (``qzs``: vertical
 spring k_v = ``kz`` in parallel with two pre-compressed horizontal springs k_h, free length

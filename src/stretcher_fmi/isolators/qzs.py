@@ -1,4 +1,4 @@
-"""QuasiZeroStiffness isolator (issue 9, item 1).
+"""QuasiZeroStiffness isolator.
 
 Per mount, along local z: a load-bearing vertical spring k_v = ``kz`` in parallel with two
 horizontal springs k_h of free length L0 = ``qzs_L0`` anchored at half-span a = ``qzs_a``

@@ -1,4 +1,4 @@
-"""SelfLevelling isolator (issue 9, item 2; Leyshon & Stammers 1986 style ride height).
+"""SelfLevelling isolator (Leyshon & Stammers 1986 style ride height).
 
 Per mount, along local z: a soft linear spring kz and damper cz in parallel, standing on a
 slow actuator whose extension s raises the spring's base point. With l the deck height
