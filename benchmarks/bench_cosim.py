@@ -1,4 +1,4 @@
-"""Side-by-side speed benchmark of one drive (issue 7): FMU co-simulation, monolithic
+"""Side-by-side speed benchmark of one drive: FMU co-simulation, monolithic
 reference and libcosim, for the same scenario, in one invocation.
 
 Scenario: the default system (Road, Vehicle, 4-mount WireRope isolator, Occupant), gravel at
@@ -122,7 +122,7 @@ def calibration_rows(duration, steps, algorithms, variants, roads, paths):
 
 
 def calibrated(true: float, est: float) -> bool:
-    """Issue 15's criterion: within a factor of 2 where |true| > 0.3 %, below 1 % where
+    """The coupling estimate's calibration criterion: within a factor of 2 where |true| > 0.3 %, below 1 % where
     |true| < 0.5 %."""
     if abs(true) > 0.3 and not (0.5 <= est / true <= 2.0):
         return False
@@ -504,7 +504,7 @@ def main(argv=None) -> int:
         st["memory"] = mem
 
     # ---- ratios and targets ------------------------------------------------------------------
-    print("ratios and issue-7 targets:")
+    print("ratios and speed targets:")
     cos = st.get("cosim", {}).get("wall_s")
     lines = []
     if cos:

@@ -1,4 +1,4 @@
-"""Side-by-side cost of the robust design study (issue 18), in one invocation.
+"""Side-by-side cost of the robust design study, in one invocation.
 
 1. One robust evaluation (the default design of each named variant over patients 50 / 75 /
    110 kg × gravel and asphalt, plus the bump: 9 drives) on the linear screen, the monolithic
