@@ -1,4 +1,4 @@
-"""ActiveSkyhook (issue 18, item 3): the skyhook transmissibility in closed form, the
+"""ActiveSkyhook: the skyhook transmissibility in closed form, the
 actuator's lag, force and power limits, its energy bookkeeping, the FMU and the CLI run."""
 from __future__ import annotations
 

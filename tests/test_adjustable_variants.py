@@ -1,4 +1,4 @@
-"""Issue 18, item 2: the adjustable QZS (LevellingQZS) and the levelled semi-active
+"""The adjustable QZS (LevellingQZS) and the levelled semi-active
 (LevelledSemiActive) isolators against closed forms and the variants they combine."""
 import json
 import math

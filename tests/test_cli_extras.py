@@ -1,4 +1,4 @@
-"""The README's `pip install .` runs every command (issue 14, item 5): pymoo is a base
+"""The README's `pip install .` runs every command: pymoo is a base
 dependency, and a missing optional module (Dask for --scheduler) is a one-line error naming
 the extra to install, exit 2, before any output folder exists."""
 from __future__ import annotations

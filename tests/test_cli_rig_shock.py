@@ -45,7 +45,7 @@ def base_excited(f, k, c, m=115.0):
     return abs((k + 1j * w * c) / (k - m * w * w + 1j * w * c))
 
 
-def test_rig_resolves_the_sharp_resonance_of_issue_14(tmp_path, fmu_paths):
+def test_rig_resolves_a_sharp_resonance_between_grid_points(tmp_path, fmu_paths):
     out = tmp_path / "sharp"
     p = run_cli("rig", "--isolator", "Damped", "--set", "Isolator.kz=18160", "--set",
                 "Isolator.cz=72.3", "--set", "Occupant.patient_model=0", "--input", "sine",

@@ -1,5 +1,5 @@
 """1/3-octave band method: band definitions, band r.m.s. of sines, Parseval, and agreement of
-a_w = √Σ(W_i a_i)² with the time-domain weighting on broadband random signals (issue: 2 %)."""
+a_w = √Σ(W_i a_i)² with the time-domain weighting on broadband random signals (within 2 %)."""
 import math
 
 import numpy as np

@@ -1,5 +1,5 @@
-"""Coupling error of the fixed-step co-simulation against the monolithic reference
-(issue 3, "How it is checked"): the default scenario (gravel, 40 km/h, WireRope, segment
+"""Coupling error of the fixed-step co-simulation against the monolithic reference:
+the default scenario (gravel, 40 km/h, WireRope, segment
 patient, 20 s) with the same parameters, compared in the weighted r.m.s. the summary reports.
 
 Measured (this machine; errors in % of the reference, deck / pelvis aw_z):
@@ -91,7 +91,7 @@ def test_error_converges_with_the_square_of_the_step(reference, cosim):
 
 @pytest.mark.slow
 def test_zero_order_hold_is_the_larger_error(reference, cosim):
-    """The remedy: holding inputs over the step is first order (issue 3 measured ~3 % at 1 ms
+    """The remedy: holding inputs over the step is first order (~3 % at 1 ms measured
     on a prototype with a rigid patient; here about 1 %), linear extrapolation second order
     and a fraction of it."""
     hold1 = _errors(cosim(1e-3, hold=True), reference[1e-3])

@@ -3,7 +3,7 @@ themselves: each variant on both roads at a 0.1 ms step is the reference ("the s
 a vanishing step": 0.5 ms is already within 0.005 % of it), sampled at the instants of the
 run it judges, so only the coupling differs.
 
-Calibration (issue 15): wherever the true error of deck a_w,z exceeds 0.3 % the estimate is
+Calibration: wherever the true error of deck a_w,z exceeds 0.3 % the estimate is
 within a factor of 2 of it; wherever it is below 0.5 % the estimate is below 1 %. Not for
 SemiActive above the default step, whose switching skyhook the linear model does not see:
 there the estimate is marked a lower bound (and is one)."""

@@ -1,4 +1,4 @@
-"""The design study's figure data and figures (issue 18 item 4): design_detail's spectra obey
+"""The design study's figure data and figures: design_detail's spectra obey
 Parseval and the 1-DOF heave of the deck, its bump stroke is the one design_eval scores, and
 each figure is drawn and labelled from synthetic input (nan points, a failed road, a class
 with no feasible design). Drives are on the linear screen (exact for Damped, ~1 s each)."""

@@ -1,4 +1,4 @@
-"""`study design` (issue 18, item 4): the passive heave bound in closed form, the verdicts,
+"""`study design`: the passive heave bound in closed form, the verdicts,
 and the quick study through the CLI as a user runs it."""
 import json
 import math

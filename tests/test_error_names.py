@@ -1,4 +1,4 @@
-"""Library errors name parameters; only the CLI names its flags (issue 23).
+"""Library errors name parameters; only the CLI names its flags.
 
 - no error raised in the library (stretcher_fmi, orchestrator.cosim, orchestrator.studies,
   orchestrator.files) has a CLI flag in its text (a pointer to a whole command, as

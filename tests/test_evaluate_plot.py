@@ -1,4 +1,4 @@
-"""The 1/3-octave figure of `evaluate` (issue 14): its axes, not only that a file exists."""
+"""The 1/3-octave figure of `evaluate`: its axes, not only that a file exists."""
 import math
 
 import numpy as np

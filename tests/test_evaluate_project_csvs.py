@@ -1,4 +1,4 @@
-"""`stretcher-fmi evaluate` on the CSV files the project's own commands write (issue 14),
+"""`stretcher-fmi evaluate` on the CSV files the project's own commands write,
 through subprocess as a user would: run's results.csv, compare.csv, shock.csv, rig's tables.
 The a_w of every channel that summary.json / compare.json also report agrees to 0.1 %."""
 import csv

@@ -1,4 +1,4 @@
-"""FMUs that coexist in one host process (issue 22), tried as a Python FMI user would: FMPy's
+"""FMUs that coexist in one host process, tried as a Python FMI user would: FMPy's
 own functions in a plain venv that has fmpy and numpy and not this package.
 
 All Python FMUs of a process share one interpreter (sys.modules, numpy, pythonfmu), so each

@@ -1,5 +1,4 @@
-"""The FMU glue's state machine, the model memory behind FMU state, the pythonfmu workarounds
-(issue 23).
+"""The FMU glue's state machine, the model memory behind FMU state, the pythonfmu workarounds.
 
 - every FMI call in every FMI 2.0 co-simulation state, through fmpy on a built FMU: allowed
   calls succeed, the others are refused with a message naming the call and the state, and

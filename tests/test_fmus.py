@@ -1,4 +1,4 @@
-"""FMU tier (issue 2, "How it is checked"): every built FMU through fmpy's FMU2Slave.
+"""FMU tier: every built FMU through fmpy's FMU2Slave.
 
 - the completed modelDescription: fmpy validation, units, parameter ranges, output
   dependencies = the component's FEEDTHROUGH, FMU state capabilities, identical isolator ports;

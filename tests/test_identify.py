@@ -1,4 +1,4 @@
-"""Suspension identification (issue 6, item 2): synthetic "measured" data from known
+"""Suspension identification: synthetic "measured" data from known
 parameters plus noise; the GA recovers them within 5 %."""
 import json
 

@@ -1,4 +1,4 @@
-"""Named per-mount records and the one readable output law per isolator variant (issue 23).
+"""Named per-mount records and the one readable output law per isolator variant.
 
 WireRope keeps an unrolled copy of ``IsolatorBase.output_map`` for speed; these tests hold it
 bit-equal (float.hex, not approx) to the readable law, and hold every whole-record unpacking

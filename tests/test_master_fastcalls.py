@@ -1,4 +1,4 @@
-"""FmuInstance's fast-call interface and the master's log router (issue 23).
+"""FmuInstance's fast-call interface and the master's log router.
 
 The prebuilt calls are checked against fmpy's own list-based calls on the same instances
 (an independent path through the FMI API), a refused call's status and message reach the

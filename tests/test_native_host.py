@@ -1,4 +1,4 @@
-"""Issue 17: the FMUs in FMI 2.0 hosts that are not Python, and what any host sees first.
+"""The FMUs in FMI 2.0 hosts that are not Python, and what any host sees first.
 
 - a C host (orchestrator/cosim/native_host.c, compiled here with the machine's C compiler)
   in a clean environment (PATH=/usr/bin:/bin, no LD_PRELOAD / PYTHONHOME / PYTHONPATH) loads

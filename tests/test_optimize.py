@@ -1,4 +1,4 @@
-"""Design optimisation (issue 6, item 1): variables, objectives, constraints, the linear
+"""Design optimisation: variables, objectives, constraints, the linear
 screen, failure handling, checkpoint/resume and the CLI."""
 import json
 import math

@@ -1,4 +1,4 @@
-"""Performance machinery (issue 7) keeps the results: the master's pull plan (zero-copy and
+"""Performance machinery keeps the results: the master's pull plan (zero-copy and
 factor −1 inputs), recording streamed to disk, and the fast monolithic solver against closed
 forms and against the DOP853 reference. Speed itself is measured by
 benchmarks/bench_cosim.py, not asserted here (the machine is shared)."""

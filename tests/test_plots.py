@@ -1,4 +1,4 @@
-"""The figures answer their question at a glance (issue 14, item 6): limits set by the
+"""The figures answer their question at a glance: limits set by the
 content, every curve distinguishable by style, every reference line in the legend, enough
 labels on log axes. Signals are synthetic, so the expected limits and levels are closed forms
 (a sine's Welch PSD peak, its Wk-weighted r.m.s. from the ISO 2631-1 table)."""

@@ -1,4 +1,4 @@
-"""Issue 9 at system level: the QuasiZeroStiffness and SelfLevelling variants through their
+"""At system level: the QuasiZeroStiffness and SelfLevelling variants through their
 built FMUs and the co-simulation (the physics classes alone: tests/test_isolators_dynamics.py).
 
 Closed forms the checks use:
@@ -234,7 +234,8 @@ def test_self_levelling_loop_adds_no_weighted_acceleration_on_gravel(fmu_paths):
 
 # ---- both variants against the best linear passive design -----------------------------------
 
-# From a 20 s scan (issue 9 report): linear kz = W/0.030 over cz 100-2605 is best at cz = 1000
+# From a 20 s scan (the design note in fmus/isolator_qzs/README.md):
+# linear kz = W/0.030 over cz 100-2605 is best at cz = 1000
 # (η 5.0 % gravel, 4.3 % asphalt; within 0.4 points from 800 to 1200).
 LINEAR = {"kz": W75 / 0.030, "cz": 1000.0}
 QZS = {"kz": 50000.0, "qzs_factor": 0.04, "cz": 400.0}  # sag 20 mm, working range 39-111 kg

@@ -1,4 +1,4 @@
-"""Reliability round 2, as a user meets it: concurrent runs, real signals, damaged files,
+"""Reliability as a user meets it: concurrent runs, real signals, damaged files,
 unusable output folders, checkpoints that are data. Every case through subprocess."""
 from __future__ import annotations
 

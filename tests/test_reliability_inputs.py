@@ -294,7 +294,7 @@ def _under_a_file(t, name):
     return t / "file.txt" / name
 
 
-# (id, argv builder(tmp) -> argv, expected substrings): round 2, every command's own flags
+# (id, argv builder(tmp) -> argv, expected substrings): every command's own flags
 HOSTILE_CASES = [
     ("rig --freqs reversed", lambda t: ["rig", "--freqs", "20:1:5"], ["--freqs needs F1 < F2"]),
     ("rig --freqs zero count", lambda t: ["rig", "--freqs", "1:20:0"], ["--freqs N must be in [2, 200]"]),

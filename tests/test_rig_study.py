@@ -1,4 +1,4 @@
-"""Shaker-rig study (issue 5) against closed forms.
+"""Shaker-rig study against closed forms.
 
 Linear Damped variant, rigid patient, limiter off, pure z excitation of the symmetric layout
 (only heave is excited): a base-excited SDOF with k, c summed over the 4 mounts and
@@ -109,7 +109,8 @@ def test_resonance_and_isolation_onset_of_the_closed_form():
     assert r["peak"] == pytest.approx(peak, rel=0.01)
 
 
-# issue 14: the grid 1:12:11 read 4.23 for a peak of 10.06 at 3.99 Hz
+# a sharp resonance between grid points: unrefined, the grid 1:12:11 read 4.23
+# for a peak of 10.06 at 3.99 Hz
 SHARP = (4 * 18160.0, 4 * 72.3)
 
 

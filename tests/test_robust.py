@@ -1,4 +1,4 @@
-"""Robust evaluation over patient masses (issue 18, item 1): the fold, the evaluation over
+"""Robust evaluation over patient masses: the fold, the evaluation over
 masses against separate runs, the constraints, and `optimize --masses / --quantile`."""
 import json
 import math

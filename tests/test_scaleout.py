@@ -1,4 +1,4 @@
-"""Scale-out (issue 6, item 4): a local Dask cluster gives the local pool's results; FMUs are
+"""Scale-out: a local Dask cluster gives the local pool's results; FMUs are
 shipped to the workers; a worker that dies costs only its item."""
 import json
 import os

@@ -1,4 +1,4 @@
-"""Shock study (issue 5) against closed forms.
+"""Shock study against closed forms.
 
 Closed form: the shock table (base "table": the bump profile drives all four mount bases, no
 vehicle) with the linear Damped variant, rigid patient and limiter off is the base-excited

@@ -1,4 +1,4 @@
-"""`study thesis` (issue 6, item 3; issue 9, item 4): the archive queries the report is built
+"""`study thesis`: the archive queries the report is built
 on, and the quick study end to end (every step with our figure beside the thesis's)."""
 import json
 import math
@@ -89,7 +89,7 @@ def test_study_thesis_quick(tmp_path, fmu_paths):
     _thesis_table(md, study, printed)
 
 
-# issue 19 item 1: every quantitative statement of the thesis, in its order
+# every quantitative statement of the thesis, in its order
 STATEMENTS = ["baseline_gravel", "baseline_asphalt", "baseline_amplifies_gravel", "model_error",
               "damped_gravel", "damped_asphalt", "damped_static", "damped_optimum_k",
               "damped_optimum_c", "two_stage_gravel", "two_stage_asphalt", "two_stage_stiffer",
@@ -101,7 +101,7 @@ THESIS_FIGURES = {"damped_gravel": 32.53, "damped_asphalt": 34.26, "two_stage_gr
 
 
 def _thesis_table(md, study, checks):
-    """The side-by-side table (issue 19): one row per statement with thesis, ours, difference
+    """The side-by-side table: one row per statement with thesis, ours, difference
     and a one-line reason; the differences are ours − thesis of the FMU figures; the readings
     put the defaults closest to the thesis; the sensitivity table is the linear physics'."""
     rows = checks["thesis_comparison"]
@@ -148,7 +148,7 @@ def _thesis_table(md, study, checks):
 
 
 def test_thesis_damped_design_within_five_points_of_the_thesis(tmp_path, fmu_paths):
-    """Issue 19 item 4: the Damped default is the thesis's damped optimum read as K = 2737 N/m
+    """The Damped default is the thesis's damped optimum read as K = 2737 N/m
     per mount and C = 2605 N s/m for the four mounts; driven 60 s on each road (a shorter
     drive's η scatters by several points) it is within 5 points of 32.53 % / 34.26 %."""
     rows = {r["name"]: r["value"] for r in json.loads(
