@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from orchestrator.cli.cmd_compare import NOT_RUN, sweep
-from orchestrator.cosim.faults import Inject, RaiseAt, SetFixed
+from orchestrator.cosim.interrupts import Inject, RaiseAt, SetFixed
 from orchestrator.cosim.observers import Observer
 from orchestrator.cosim.scenario import DEFAULT_STEP, Scenario, run
 from stretcher_fmi.errors import SimulationError
@@ -119,7 +119,7 @@ def test_every_kind_of_failure_is_recorded_and_contained(individual):
 CHILD = textwrap.dedent("""
     import json, os, sys
     from orchestrator.cli.cmd_compare import sweep
-    from orchestrator.cosim.faults import Inject, SetFixed
+    from orchestrator.cosim.interrupts import Inject, SetFixed
     from orchestrator.cosim.scenario import Scenario
     kind = sys.argv[1]
     bad = {"diverge": lambda: (Scenario(isolator="WireRope", duration=0.5, overrides={"Isolator.kz": "1e8", "Occupant.patient_model": "0"}), []),

@@ -53,9 +53,9 @@ def sweep(cases: dict, jobs: int = 1, progress=None, isolate: bool = True,
     only that candidate; isolate=False runs them here, one after the other. Results come
     in the order of `cases` and equal individual `scenario.run` calls. Ctrl-C: running
     candidates stop at their next step (partial results), the others are NOT_RUN.
-    observers: label -> extra observers for that candidate (orchestrator.cosim.faults).
+    observers: label -> extra observers for that candidate.
     """
-    from ..cosim.faults import deferred_interrupt
+    from ..cosim.interrupts import deferred_interrupt
     from ..cosim.fmu_build import ensure_fmus
     if jobs < 1:
         raise InputError(f"jobs must be at least 1, got {jobs}")
@@ -225,5 +225,5 @@ def main(args) -> int:
         for n, err in failed.items():
             print(f"{n}: FAILED: {err}")
         print(f"results in {out}/")
-    from ..cosim.faults import interrupt_exit_code
+    from ..cosim.interrupts import interrupt_exit_code
     return interrupt_exit_code() if partial else 1 if failed else 0

@@ -76,7 +76,7 @@ RUN_FILES = ("results.csv", "summary.json", "time_histories.png", "psd.png")
 
 
 def main(args) -> int:
-    from ..cosim.faults import deferred_interrupt, interrupt_exit_code
+    from ..cosim.interrupts import deferred_interrupt, interrupt_exit_code
     from ..cosim.scenario import prepare, run
     scenario = scenario_from_args(args)
     system, params = prepare(scenario)  # every input error before any output

@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    from ..cosim.faults import install_stop_handlers, interrupt_exit_code
+    from ..cosim.interrupts import install_stop_handlers, interrupt_exit_code
     install_stop_handlers()  # SIGTERM / SIGHUP stop a command as Ctrl-C does
     try:
         return _run_command(args, interrupt_exit_code)

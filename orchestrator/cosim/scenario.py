@@ -18,7 +18,7 @@ from stretcher_fmi.errors import InputError
 from .components import check_parameter, physics_class
 from .contract import require_isolator_fmu, source_name, user_fmu, variant_label
 from .experiment import DEFAULT_STEP  # re-exported: the CLI's default
-from .faults import deferred_interrupt
+from .interrupts import deferred_interrupt
 from .system import System, default_system, isolator_variant
 
 ROAD_CHOICES = "gravel, asphalt, flat, bump, pit, A..H or csv:PATH"
@@ -723,9 +723,9 @@ def prepare(scenario: Scenario, check_step: bool = True) -> tuple[System, dict]:
 def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master=None,
         observers=()) -> RunResult:
     """Run one scenario through the FMUs. A given `master` is reset and reused; extra
-    `observers` (e.g. orchestrator.cosim.faults injections) sample after the built-in ones.
+    `observers` sample after the built-in ones.
 
-    Ctrl-C is deferred to the next communication point (orchestrator.cosim.faults): the result
+    Ctrl-C is deferred to the next communication point (orchestrator.cosim.interrupts): the result
     then holds the samples so far and is marked partial (a Ctrl-C while the FMUs load
     stops after the first step).
 
