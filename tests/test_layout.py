@@ -55,6 +55,17 @@ def test_physics_never_imports_the_orchestrator():
     assert hits == []
 
 
+def test_the_product_never_imports_the_test_support():
+    """Fault injectors and other harness live under tests/support; no product module reaches
+    them (the tests import the product, not the other way round)."""
+    hits = [f"{p.relative_to(ROOT)}:{line} imports {target}"
+            for p in list(ORCH.rglob("*.py")) + list((ROOT / "src").rglob("*.py"))
+            + list((ROOT / "fmus").rglob("*.py"))
+            for target, line in _imports(p, "x.y")
+            if target.split(".")[0] in ("support", "tests", "conftest")]
+    assert hits == []
+
+
 def test_top_level_holds_only_the_rooms():
     top = sorted(p.name for p in ORCH.iterdir() if p.suffix == ".py" or (p / "__init__.py").exists())
     assert top == ["__init__.py", "cli", "cosim", "files.py", "studies"]

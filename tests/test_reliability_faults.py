@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 from orchestrator.cli.cmd_compare import NOT_RUN, sweep
-from orchestrator.cosim.interrupts import Inject, RaiseAt, SetFixed
 from orchestrator.cosim.observers import Observer
 from orchestrator.cosim.scenario import DEFAULT_STEP, Scenario, run
 from stretcher_fmi.errors import SimulationError
+from support.faults import Inject, RaiseAt, SetFixed  # tests/ is on sys.path
 
 pytestmark = pytest.mark.slow  # system-level: FMU runs (fast tier: -m 'not slow')
 
@@ -118,9 +118,10 @@ def test_every_kind_of_failure_is_recorded_and_contained(individual):
 
 CHILD = textwrap.dedent("""
     import json, os, sys
+    sys.path.insert(0, "tests")
     from orchestrator.cli.cmd_compare import sweep
-    from orchestrator.cosim.interrupts import Inject, SetFixed
     from orchestrator.cosim.scenario import Scenario
+    from support.faults import Inject, SetFixed
     kind = sys.argv[1]
     bad = {"diverge": lambda: (Scenario(isolator="WireRope", duration=0.5, overrides={"Isolator.kz": "1e8", "Occupant.patient_model": "0"}), []),
            "nan": lambda: (Scenario(isolator="Damped", duration=0.5), [Inject("Isolator.force1_z", 0.2)]),

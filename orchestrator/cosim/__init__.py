@@ -1,5 +1,5 @@
 """The co-simulation engine: the fixed-step master and its algorithms (Gauss–Seidel, Jacobi),
-observers (recording, divergence guard, fault handling), the system description (SSP ``.ssd``
+observers (recording, divergence guard, stop signals deferred to a step), the system description (SSP ``.ssd``
 + ``.ssv``, the shipped default system in ``default_system/``, ``.ssp`` archives), building,
 caching and validating the FMUs, libcosim interop and the scenario runner that ties a road,
 a variant and parameters into one run. It talks to components only through FMI (fmpy) and
