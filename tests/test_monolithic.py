@@ -11,9 +11,10 @@ import pytest
 from orchestrator.cosim.scenario import Scenario, load_system, parameters_for
 from stretcher_fmi.isolators import VARIANTS
 from stretcher_fmi.monolithic import CoupledSystem, simulate_monolithic
+from stretcher_fmi.occupant import DECK_MASS, PATIENT_MASS
 
 G = 9.81
-M_TOTAL = 40.0 + 75.0          # deck + patient, kg (defaults)
+M_TOTAL = DECK_MASS + PATIENT_MASS  # deck + patient, kg (defaults)
 RIGID = {"Occupant.patient_model": 0}  # one mass: the closed forms below need it
 KZ_DAMPED = 2737.0             # Damped: linear rope spring per mount, N/m
 MOUNT_DX = (0.95, 0.95, -0.95, -0.95)

@@ -15,11 +15,12 @@ from stretcher_fmi.comfort.evaluate import weighted_rms
 from stretcher_fmi.errors import SimulationError
 from stretcher_fmi.isolators import VARIANTS
 from stretcher_fmi.monolithic import simulate_monolithic
+from stretcher_fmi.occupant import DECK_MASS, PATIENT_MASS
 
 pytestmark = pytest.mark.slow  # system-level: FMU runs (fast tier: -m 'not slow')
 
 G = 9.81
-M_TOTAL = 40.0 + 75.0  # deck + patient (defaults), kg
+M_TOTAL = DECK_MASS + PATIENT_MASS  # deck + patient (defaults), kg
 KZ_DAMPED = 2737.0     # Damped: linear rope spring per mount, N/m
 
 

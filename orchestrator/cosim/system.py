@@ -509,6 +509,7 @@ def shipped_parameter_sets() -> dict[str, dict]:
         Set name -> parameter name -> value.
     """
     from stretcher_fmi.layout import DEFAULT_MOUNTS
+    from stretcher_fmi.occupant import DECK_MASS, PATIENT_MASS
     layout = {}
     for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, start=1):
         layout[f"mount{i}_dx"] = dx
@@ -516,7 +517,7 @@ def shipped_parameter_sets() -> dict[str, dict]:
     return {"Road": {"road_class": 3, "speed_kmh": 40.0},
             "Vehicle": dict(layout, stretcher_x=-1.2),
             "Isolator": dict(layout),
-            "Occupant": dict(layout, deck_mass=40.0, patient_mass=75.0)}
+            "Occupant": dict(layout, deck_mass=DECK_MASS, patient_mass=PATIENT_MASS)}
 
 
 def _physics_connectors(source: str):

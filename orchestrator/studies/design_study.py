@@ -28,6 +28,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from stretcher_fmi.occupant import PATIENT_MASS
+
 from .design_eval import EvalSpec, evaluate_task
 from .optimize import OptimizeConfig, optimize, parse_objectives, parse_var
 from .robust import DEFAULT_MASSES
@@ -272,9 +274,9 @@ def _limiting_mass(res: dict) -> float:
     wm = res.get("worst_mass") or {}
     roads = res.get("roads") or {}
     if not wm or not roads:
-        return 75.0
+        return PATIENT_MASS
     road = min(roads, key=lambda r: roads[r]["efficiency_pct"])
-    return float(wm.get(road, 75.0))
+    return float(wm.get(road, PATIENT_MASS))
 
 
 def run_design_study(quick: bool, executor, seed: int = 1, progress=None,

@@ -54,6 +54,9 @@ from .implicit_coupling import implicit_step_matrix
 from .layout import DEFAULT_MOUNTS, LinearSteppingMixin, mount_layout_params, static_mount_loads
 
 N = ports.N_MOUNTS
+# The default masses (kg, assumed): every other place that needs them reads these.
+DECK_MASS = 40.0      # deck and support
+PATIENT_MASS = 75.0   # patient
 _frombuffer = np.frombuffer
 _FORCES = ports.mount_forces("force")
 _TOP = ports.mount_motion("top")
@@ -105,10 +108,10 @@ class Occupant(LinearSteppingMixin, Component):
     DESCRIPTION = ("Rigid stretcher deck (x, y, z, roll, pitch) with a recumbent patient: "
                    "rigid mass or head / torso-pelvis / legs segments")
     PARAMETERS = (
-        Param("deck_mass", 40.0, "kg", 1.0, 500.0, "deck and support mass"),
+        Param("deck_mass", DECK_MASS, "kg", 1.0, 500.0, "deck and support mass"),
         Param("deck_Ixx", 1.0, "kg.m2", 0.01, 1e3, "deck roll inertia about its CG"),
         Param("deck_Iyy", 12.0, "kg.m2", 0.01, 1e3, "deck pitch inertia about its CG"),
-        Param("patient_mass", 75.0, "kg", 0.0, 300.0, "patient mass (0: empty stretcher)"),
+        Param("patient_mass", PATIENT_MASS, "kg", 0.0, 300.0, "patient mass (0: empty stretcher)"),
         Param("patient_Ixx", 1.3, "kg.m2", 0.0, 1e3,
               "patient roll inertia about its CG (rigid model)"),
         Param("patient_Iyy", 12.0, "kg.m2", 0.0, 1e3,

@@ -35,10 +35,10 @@ from .. import ports
 from ..component import Component, Param, Port
 from ..errors import ParameterError
 from ..layout import mount_layout_params
+from ..occupant import DECK_MASS, PATIENT_MASS
 from .elements import limiter_force
 
 G = 9.81
-DECK_MASS, PATIENT_MASS = 40.0, 75.0  # kg, assumed defaults (common brief)
 STATIC_LOAD = (DECK_MASS + PATIENT_MASS) * G / 4.0  # N per mount, 282.0375
 N = ports.N_MOUNTS
 _NI = 6 * N  # first top input index

@@ -32,6 +32,7 @@ import warnings
 
 from ..component import Param
 from ..errors import ParameterError
+from ..occupant import DECK_MASS
 from .base import N, STATIC_LOAD, IsolatorBase, common_params, solve_decreasing
 from .elements import qzs_force, qzs_horizontal_stiffness, qzs_stiffness
 
@@ -142,7 +143,7 @@ class QuasiZeroStiffness(IsolatorBase):
         f = -qzs_force(self.p["qzs_offset_max"], kv, kh, a, L0)  # restoring force, > 0
         return self._P - f, self._P + f
 
-    def patient_mass_range(self, deck_mass: float = 40.0, g: float = 9.81,
+    def patient_mass_range(self, deck_mass: float = DECK_MASS, g: float = 9.81,
                            n_mounts: int = N) -> tuple[float, float]:
         """``load_range`` as patient masses, the deck and patient shared by n_mounts:
         m = n·W/g − deck_mass.
