@@ -234,7 +234,7 @@ def test_self_levelling_loop_adds_no_weighted_acceleration_on_gravel(fmu_paths):
 
 # ---- both variants against the best linear passive design -----------------------------------
 
-# From a 20 s scan (the design note in fmus/isolator_qzs/README.md):
+# From a 20 s scan (the design note in fmus/isolator_quasizerostiffness/README.md):
 # linear kz = W/0.030 over cz 100-2605 is best at cz = 1000
 # (η 5.0 % gravel, 4.3 % asphalt; within 0.4 points from 800 to 1200).
 LINEAR = {"kz": W75 / 0.030, "cz": 1000.0}

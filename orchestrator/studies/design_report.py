@@ -211,7 +211,7 @@ def markdown(study: dict, ver: dict, figs: dict) -> str:
             L += ["", f"The active bound at its actuator's limits (per mount): force "
                       f"{lim['act_force_max']:g} N, power {lim['act_power_max']:g} W, bandwidth "
                       f"{lim['act_bandwidth']:g} Hz (an assumed voice-coil / linear-motor class, "
-                      f"fmus/isolator_active/README.md); power is the mean the drives supply, "
+                      f"fmus/isolator_activeskyhook/README.md); power is the mean the drives supply, "
                       f"summed over the mounts."]
     L += ["", "Why a target is missed, or what holds each design:", ""]
     for cls in CLASS_ORDER:
