@@ -18,11 +18,11 @@ from conftest import run_cli
 from orchestrator.cosim.scenario import DEFAULT_STEP, SWITCHING, Scenario, run
 from stretcher_fmi.comfort.evaluate import weighted_rms
 from stretcher_fmi.errors import InputError
+from stretcher_fmi.isolators import VARIANT_NAMES
 
 pytestmark = pytest.mark.slow
 
-VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling",
-            "LevellingQZS", "LevelledSemiActive", "ActiveSkyhook")
+VARIANTS = VARIANT_NAMES
 ROADS = ("gravel", "asphalt")
 DURATION = 6.0
 REF_STEP = 1e-4

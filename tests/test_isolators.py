@@ -7,7 +7,8 @@ import pytest
 
 from stretcher_fmi import ports
 from stretcher_fmi.errors import ParameterError
-from stretcher_fmi.isolators import STATIC_LOAD, VARIANTS, Damped, SemiActive, TwoStage, WireRope
+from stretcher_fmi.isolators import (REGISTRY, STATIC_LOAD, VARIANT_NAMES, VARIANTS, Damped, SemiActive,
+                                    TwoStage, WireRope)
 from stretcher_fmi.isolators import elements as el
 
 NI = 24  # index of top1_x in the input list
@@ -25,6 +26,18 @@ def fz(out, mount=1):
 
 
 # ---- contract -----------------------------------------------------------------------------
+
+def test_the_registry_names_each_variant_by_its_class():
+    """REGISTRY (model identifier -> module) is what VARIANTS, the command line and the FMU
+    table read; each entry's class carries that name, and each has its FMU script."""
+    from orchestrator.cosim.fmu_build import fmu_scripts
+    from orchestrator.cosim.system import ISOLATOR_VARIANTS
+    assert list(VARIANTS) == list(REGISTRY) == list(VARIANT_NAMES) == list(ISOLATOR_VARIANTS)
+    scripts = fmu_scripts()
+    for name, cls in VARIANTS.items():
+        assert cls.NAME == name and cls.__module__ == f"stretcher_fmi.isolators.{REGISTRY[name]}"
+        assert scripts[name].parent.name == f"isolator_{name.lower()}", scripts[name]
+
 
 def test_all_variants_have_the_port_lists_of_ports():
     assert len(VARIANTS) == 9

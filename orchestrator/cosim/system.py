@@ -20,6 +20,7 @@ from pathlib import Path
 
 from stretcher_fmi import ports
 from stretcher_fmi.errors import InputError
+from stretcher_fmi.isolators import VARIANT_NAMES
 
 from .experiment import DEFAULT_STEP, DEFAULT_STOP
 
@@ -39,8 +40,7 @@ for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 SYSTEM_DIR = Path(__file__).parent / "default_system"
-ISOLATOR_VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling",
-                     "LevellingQZS", "LevelledSemiActive", "ActiveSkyhook")
+ISOLATOR_VARIANTS = VARIANT_NAMES  # the registry's (stretcher_fmi.isolators.REGISTRY)
 VEHICLE_VARIANTS = ("Vehicle", "Rig")
 
 
@@ -521,12 +521,8 @@ def shipped_parameter_sets() -> dict[str, dict]:
 
 
 def _physics_connectors(source: str):
-    from stretcher_fmi.isolators import VARIANTS
-    from stretcher_fmi.occupant import Occupant
-    from stretcher_fmi.rig import Rig
-    from stretcher_fmi.road import Road
-    from stretcher_fmi.vehicle import Vehicle
-    cls = dict(VARIANTS, Road=Road, Vehicle=Vehicle, Rig=Rig, Occupant=Occupant)[source]
+    from .components import physics_class
+    cls = physics_class(source)
     return ([(p.name, "input", p.unit) for p in cls.INPUTS]
             + [(p.name, "output", p.unit) for p in cls.OUTPUTS])
 
