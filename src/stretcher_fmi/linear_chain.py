@@ -14,8 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .isolators import VARIANTS
 
-NOT_LINEARISABLE = ("SemiActive", "LevelledSemiActive")  # the skyhook: no tangent at rest
+# the variants whose law has no tangent at rest (the skyhook's)
+NOT_LINEARISABLE = tuple(name for name, cls in VARIANTS.items() if not cls.TANGENT_AT_REST)
 _H = 1e-7  # central-difference step of the isolator linearisation (m, m/s)
 LINEAR_OUTPUTS = ("Vehicle.floor_az", "Occupant.deck_az", "Occupant.pelvis_az",
                   "Occupant.head_az") + tuple(f"Isolator.defl{i}_z" for i in range(1, 5))

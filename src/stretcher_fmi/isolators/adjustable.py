@@ -156,6 +156,7 @@ class LevelledSemiActive(SelfLevelling):
     DESCRIPTION = "soft spring on a levelling actuator with a skyhook damper in [c_min, c_max]"
     PARAMETERS = common_params(kz=2737.0, cz=50.0) + levelling_params() + SKYHOOK_PARAMS
     STATES = LEVEL_STATES + VALVE_STATES
+    TANGENT_AT_REST = False  # the skyhook switches its damper at rest
 
     def _z_setup(self):
         super()._z_setup()

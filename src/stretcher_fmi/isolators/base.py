@@ -330,6 +330,9 @@ class IsolatorBase(Component):
     OUTPUTS = _outputs()
     FEEDTHROUGH = _feedthrough()
     LAZY_STEP_OUTPUTS = True  # fmu_glue: outputs formed when read (they depend on inputs)
+    # False for a law with no tangent at rest (a skyhook switching there): the linear screen
+    # refuses the variant (linear_chain.NOT_LINEARISABLE)
+    TANGENT_AT_REST = True
     # a variant whose law is not rope x, y plus _fz sets a method
     # _local_force(m, lx, ly, lz, wx, wy, wz, x, u) -> (f_x, f_y, f_z) (output_map)
     _local_force = None

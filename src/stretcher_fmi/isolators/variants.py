@@ -385,6 +385,7 @@ class SemiActive(_RopeZ):
     DESCRIPTION = "wire rope spring with a skyhook damper bounded in [c_min, c_max]"
     PARAMETERS = common_params(kz=11545.6, cz=50.0) + SKYHOOK_PARAMS
     STATES = VALVE_STATES
+    TANGENT_AT_REST = False  # the skyhook switches its damper at rest
 
     def _z_setup(self):
         super()._z_setup()
