@@ -54,9 +54,9 @@ def sweep(cases: dict, jobs: int = 1, progress=None, isolate: bool = True,
     only that candidate; isolate=False runs them here, one after the other. Results come
     in the order of `cases` and equal individual `scenario.run` calls. Ctrl-C: running
     candidates stop at their next step (partial results), the others are NOT_RUN.
-    observers: label -> extra observers for that candidate (orchestrator.cosim.faults).
+    observers: label -> extra observers for that candidate.
     """
-    from ..cosim.faults import deferred_interrupt
+    from ..cosim.interrupts import deferred_interrupt
     from ..cosim.fmu_build import ensure_fmus
     if jobs < 1:
         raise InputError(f"jobs must be at least 1, got {jobs}")
@@ -96,7 +96,7 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
     parent = os.getpid()
 
     def child(conn, label, sc, obs):
-        from ..cosim.faults import die_with_parent
+        from ..cosim.interrupts import die_with_parent
         die_with_parent(parent)  # a parent killed outright takes its workers with it
         # not the parent's deferring handler: a Ctrl-C before run() defers it stops here
         signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -247,5 +247,5 @@ def main(args) -> int:
                                                if failed else "")
                   + "; compare.json says partial")
         print(f"results in {out}/")
-    from ..cosim.faults import interrupt_exit_code
+    from ..cosim.interrupts import interrupt_exit_code
     return interrupt_exit_code() if partial else 1 if failed else 0

@@ -176,7 +176,7 @@ def main(args) -> int:
 def _interrupted(rep: dict, out, checkpoint, as_json: bool) -> int:
     import sys
 
-    from ..cosim.faults import deferred_interrupt, interrupt_exit_code
+    from ..cosim.interrupts import deferred_interrupt, interrupt_exit_code
     rep["partial"] = True
     with deferred_interrupt():  # a second signal waits for the report
         write_json(out / "optimize.json", rep)

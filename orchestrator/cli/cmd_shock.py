@@ -1,4 +1,4 @@
-"""`stretcher-fmi shock`: bump or pit through the vehicle, per isolator variant (issue 5).
+"""`stretcher-fmi shock`: bump or pit through the vehicle, per isolator variant.
 
 Writes shock.json, shock.csv (time histories) and shock_time_histories.png (floor vs deck
 acceleration and the relative displacement of the most deflected mount, per variant).
@@ -76,10 +76,10 @@ def build_spec(args):
 def main(args) -> int:
     from tqdm import tqdm
 
-    from ..studies.shock import prepare, run_study
+    from ..studies.shock import prepare_shock, run_study
     spec = build_spec(args)
     for v in spec.variants:
-        prepare(spec, v)  # every input error before any output
+        prepare_shock(spec, v)  # every input error before any output
     out = ResultFolder(args.out, "shock").claim().path
     bar = tqdm(total=len(spec.variants), desc="shock", unit="variant", file=sys.stderr,
                leave=False, disable=args.json or not sys.stderr.isatty())

@@ -97,7 +97,7 @@ def main(args) -> int:
                 study = run_thesis_study(args.quick, ex, args.seed, progress)
     finally:
         bar.close()
-    from ..cosim.faults import deferred_interrupt, interrupt_exit_code
+    from ..cosim.interrupts import deferred_interrupt, interrupt_exit_code
     if design and study.get("partial"):
         return _partial_design(study, out, args.json)
     with deferred_interrupt() as stop:  # a signal while the report is written waits for it
@@ -107,7 +107,7 @@ def main(args) -> int:
 def _partial_design(study: dict, out, as_json: bool) -> int:
     """A study stopped after its verdicts: study.json with them, marked partial; the report
     and its figures need the steps that did not run."""
-    from ..cosim.faults import interrupt_exit_code
+    from ..cosim.interrupts import interrupt_exit_code
     from ..studies.design_report import verdicts
     ver = verdicts(study)
     write_json(out / "study.json", {**study, "verdicts": ver})

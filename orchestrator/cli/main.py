@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    from ..cosim.faults import install_stop_handlers, interrupt_exit_code
+    from ..cosim.interrupts import install_stop_handlers, interrupt_exit_code
     from ..cosim.watchdog import GIVE_UP, set_timeout
     from ..files import release_all as _release
     set_timeout(getattr(args, "fmu_timeout", None))  # the bound of every user-FMU call

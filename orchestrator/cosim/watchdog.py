@@ -2,7 +2,7 @@
 
 A user's FMU (one of no physics class of this package: `--isolator-fmu`, a foreign FMU of an
 `.ssp`) runs code we did not write; a doStep that never returns would hang the run, and a
-stop signal that only marks the run for stopping at the next step (faults.deferred_interrupt)
+stop signal that only marks the run for stopping at the next step (interrupts.deferred_interrupt)
 would never be acted on. So each FMI call of such an FMU goes through `Watched`, which
 records the call under way in the process's `WATCHDOG`:
 

@@ -1,4 +1,4 @@
-"""`study design`: which stretcher support holds for every patient (issue 18).
+"""`study design`: which stretcher support holds for every patient.
 
 An ambulance carries patients of 50 to 110 kg on gravel and on asphalt, over bumps. Per class
 of support (passive, adjustable passive, semi-active, active) every variant of the class is
@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+
+from stretcher_fmi.occupant import PATIENT_MASS
 
 from .design_eval import EvalSpec, evaluate_task
 from .optimize import OptimizeConfig, optimize, parse_objectives, parse_var
@@ -281,9 +283,9 @@ def _limiting_mass(res: dict) -> float:
     wm = res.get("worst_mass") or {}
     roads = res.get("roads") or {}
     if not wm or not roads:
-        return 75.0
+        return PATIENT_MASS
     road = min(roads, key=lambda r: roads[r]["efficiency_pct"])
-    return float(wm.get(road, 75.0))
+    return float(wm.get(road, PATIENT_MASS))
 
 
 def run_design_study(quick: bool, executor, seed: int = 1, progress=None,

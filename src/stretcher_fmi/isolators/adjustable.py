@@ -1,4 +1,4 @@
-"""Adjustable and combined isolators for a range of patients (issue 18, item 2).
+"""Adjustable and combined isolators for a range of patients.
 
 LevellingQZS ("adjustable passive"). The QuasiZeroStiffness mechanism (``qzs``: vertical
 spring k_v = ``kz`` in parallel with two pre-compressed horizontal springs k_h, free length
@@ -60,7 +60,7 @@ from dataclasses import replace
 from ..component import Param
 from .base import N, common_params
 from .elements import qzs_force, skyhook_coefficient, valve_rate
-from .levelling import LEVEL_STATES, LevellingActuator, SelfLevelling, levelling_params
+from .selflevelling import LEVEL_STATES, LevellingActuator, SelfLevelling, levelling_params
 from .qzs import QuasiZeroStiffness
 from .variants import SKYHOOK_PARAMS, VALVE_STATES, SemiActive, skyhook_setup, valve_step
 
@@ -156,6 +156,7 @@ class LevelledSemiActive(SelfLevelling):
     DESCRIPTION = "soft spring on a levelling actuator with a skyhook damper in [c_min, c_max]"
     PARAMETERS = common_params(kz=2737.0, cz=50.0) + levelling_params() + SKYHOOK_PARAMS
     STATES = LEVEL_STATES + VALVE_STATES
+    TANGENT_AT_REST = False  # the skyhook switches its damper at rest
 
     def _z_setup(self):
         super()._z_setup()
