@@ -1,11 +1,19 @@
 """Result files written atomically (a temporary file in the same folder, then a rename), so
 a reader never sees a half-written file, and result folders held by one run at a time.
-Shared by the studies and the command line; imports nothing of the orchestrator."""
+Shared by the studies and the command line; imports nothing of the orchestrator.
+
+The security rules on what is written (docs/design.md, "Security rules") live here once:
+only regular files are ever replaced (`atomic_write` refuses a device, FIFO, socket, folder
+or symbolic link at the target, `check_output` says so before any work), a file the user
+names that is not the project's own is replaced only with --force (`check_output` with an
+`ours` test such as `has_mark`), and folders that code or caches run from are private to this
+user (`private_folder`)."""
 from __future__ import annotations
 
 import json
 import math
 import os
+import stat
 import uuid
 from contextlib import suppress
 from datetime import datetime
@@ -14,14 +22,89 @@ from pathlib import Path
 from stretcher_fmi.errors import InputError
 
 
+# What the project writes into the files it makes (a PNG's Software text, a PDF's or SVG's
+# Creator, an .ssp's zip comment), so that a later run knows the file is its own.
+MARK = "stretcher-fmi"
+_MARK_SCAN = 64 << 20  # a file larger than this is not searched for the mark (never ours)
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a folder"),
+                       (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def not_regular(path: Path) -> str | None:
+    """What is at `path` if it is anything but a regular file ('a FIFO', 'a symbolic link',
+    ...); None when nothing is there or a regular file is."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return f"unreadable ({exc.strerror or exc})"
+    return None if stat.S_ISREG(mode) else _kind(mode)
+
+
+def has_mark(path: Path, mark: str = MARK) -> bool:
+    """Whether the regular file at `path` carries the project's mark (written by it)."""
+    try:
+        if os.lstat(path).st_size > _MARK_SCAN:
+            return False
+        with open(path, "rb") as fh:
+            return mark.encode() in fh.read()
+    except OSError:
+        return False
+
+
+def check_output(path: Path, label: str, *, ours=None, force: bool = False,
+                 names: tuple[str, ...] = ()) -> Path:
+    """A file a command is to write, checked before any work: only a regular file is ever
+    replaced (a device, FIFO, socket, folder or symbolic link there is refused), and an
+    existing file that `ours(path)` does not recognise as the project's own is replaced only
+    with `force`. Every refusal is a one-line InputError naming `label`.
+
+    Parameters
+    ----------
+    path : Path
+    label : str
+        How the message names the file, e.g. '--plot x.png'.
+    ours : callable, optional
+        ``ours(path) -> bool`` for an existing regular file; None: any regular file may go.
+    force : bool
+    names : tuple of str
+        The parameters the label names.
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    what = not_regular(path)
+    if what:
+        raise InputError(f"{label}: {path} is {what}; only a regular file is replaced (give "
+                         f"another path)", names=names)
+    if ours is not None and not force and path.exists() and not ours(path):
+        raise InputError(f"{label}: {path} exists and was not written by stretcher-fmi; give "
+                         f"--force to replace it, or another path", names=names)
+    return path
+
+
 def atomic_write(path: Path, write) -> Path:
     """Call ``write(tmp_path)`` and move the result onto ``path``. The temporary name is
-    unique to this process and call, so concurrent writers never share one."""
+    unique to this process and call, so concurrent writers never share one. Only a regular
+    file (or nothing) at `path` is replaced: anything else is an InputError, and the
+    target is checked again just before the rename."""
     path = Path(path)
+    check_output(path, "cannot write")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         write(tmp)
+        check_output(path, "cannot write")
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -59,14 +142,68 @@ def write_csv(path: Path, columns: list[str], data) -> Path:
     return atomic_write(path, write)
 
 
+_FIGURE_MARK_KEY = {"png": "Software", "pdf": "Creator", "svg": "Creator", "ps": "Creator",
+                    "eps": "Creator"}
+
+
 def write_figure(path: Path, fig) -> Path:
+    """The figure written atomically, marked as the project's (`has_mark`) where the format
+    holds metadata."""
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    key = _FIGURE_MARK_KEY.get(fmt)
+    meta = {"metadata": {key: MARK}} if key else {}
+
     def write(p):
         with open(p, "wb") as fh:
-            fig.savefig(fh, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
+            fig.savefig(fh, dpi=110, format=fmt, **meta)
     out = atomic_write(path, write)
     import matplotlib.pyplot as plt
     plt.close(fig)
     return out
+
+
+def private_folder(path: Path) -> Path:
+    """`path` as a folder private to this user: created with mode 0700 (its missing parents
+    as usual), and, whether new or found, owned by this user and not writable by group or
+    others (a symbolic link is followed, and the folder it leads to is what is checked).
+    Raises OSError (PermissionError with the reason) when it cannot be made so.
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    if not path.is_absolute():
+        raise PermissionError(f"{path} is a relative path")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.mkdir(path, 0o700)
+    except FileExistsError:
+        pass
+    why = foreign(path)
+    if why:
+        raise PermissionError(f"{path} {why}")
+    return path
+
+
+def foreign(path: Path) -> str | None:
+    """Why the folder at `path` is not this user's own to run code from (None: it is):
+    another owner, writable by group or others, or not a folder."""
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if not stat.S_ISDIR(st.st_mode):
+        return "is not a folder"
+    if st.st_uid != os.geteuid():
+        return f"belongs to another user (uid {st.st_uid})"
+    if st.st_mode & 0o022:
+        return f"is writable by {'group and others' if st.st_mode & 0o022 == 0o022 else 'group' if st.st_mode & 0o020 else 'others'} (mode {stat.S_IMODE(st.st_mode):04o})"
+    return None
 
 
 def make_folder(path: Path, label: str, names: tuple[str, ...] = ()) -> Path:
@@ -134,6 +271,8 @@ class ResultFolder:
             break
         else:
             raise InputError(f"cannot lock the output folder {self.path}")
+        for name in self.owned:  # a FIFO, device or link where a result file goes: refused
+            check_output(self.path / name, f"out {self.path}", names=("out",))
         self._clear_earlier_run()
         return self
 

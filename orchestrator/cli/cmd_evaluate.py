@@ -58,6 +58,8 @@ def register(subparsers) -> None:
                    help="plot file (default: <stem>_third_octave.png next to the CSV, e.g. "
                         "runs/ID/results_third_octave.png; the path is printed as 'plot: PATH')")
     p.add_argument("--no-plot", action="store_true", help="do not write the plot")
+    p.add_argument("--force", action="store_true",
+                   help="replace the plot file even if stretcher-fmi did not write it")
     p.set_defaults(func=run)
 
 
@@ -303,17 +305,26 @@ def write_plot(result: dict, out: Path, title: str) -> tuple[Path | None, list]:
 def run(args) -> int:
     import sys
     path = Path(args.csv)
-    plot = None
+    plot, refused = None, None
     if not args.no_plot:
         plot = Path(args.plot) if args.plot else path.with_name(f"{path.stem}_third_octave.png")
         if not plot.parent.is_dir():
             raise InputError(f"--plot {plot}: directory {plot.parent} does not exist")
+        from ..files import check_output, has_mark
+        try:  # only a regular file is replaced, and only one of ours without --force
+            check_output(plot, f"--plot {plot}", ours=has_mark, force=args.force, names=("plot",))
+        except InputError as exc:
+            if args.plot:
+                raise
+            refused = str(exc).split(": ", 1)[-1]  # the default plot is extra: said, not written
     result = evaluate_file(path, args.column, fs=args.fs, time_column=args.time_column,
                            posture=args.posture, method=args.method, f_low=args.f_low)
     info = sys.stderr if args.json else sys.stdout  # stdout stays pure JSON with --json
     for w in result["warnings"]:
         print(f"warning: {path}: {w}", file=sys.stderr)
     not_drawn, wanted, unwritable = [], plot, None
+    if refused:
+        plot, unwritable = None, refused
     if plot:
         try:
             plot, not_drawn = write_plot(result, plot, f"{path.name}: 1/3-octave spectra and "

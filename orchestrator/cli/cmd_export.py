@@ -11,11 +11,13 @@ def register(sub) -> None:
                        description="Write the system with every parameter as the run would set "
                                    "it, so another SSP-capable FMI master (e.g. libcosim) can run it.")
     p.add_argument("output", type=Path, metavar="OUT.ssp")
+    p.add_argument("--force", action="store_true",
+                   help="replace OUT.ssp even if it is a file export-ssp did not write")
     add_scenario_arguments(p)
     p.set_defaults(func=main)
 
 
-def export(scenario, output: Path) -> Path:
+def export(scenario, output: Path, force: bool = False) -> Path:
     """Write the scenario's system as an .ssp: every FMU, and per component an .ssv with
     every parameter it has (declared defaults, .ssv values, road preset, derived static
     loads, overrides), so another master runs exactly what `run` would."""
@@ -23,7 +25,7 @@ def export(scenario, output: Path) -> Path:
     from ..cosim.master import model_description
     from ..cosim.scenario import check_components, load_system, parameters_for, user_fmu_paths
     from ..cosim.ssp_archive import check_target, write_ssp
-    check_target(output)  # an unusable OUT.ssp is found before the FMUs are built
+    check_target(output, force)  # an unusable OUT.ssp is found before the FMUs are built
     system = load_system(scenario)
     params = parameters_for(system, scenario)
     check_components(system, params)  # never export a system the run would refuse
@@ -66,6 +68,6 @@ def _all_parameters(md) -> dict:
 
 
 def main(args) -> int:
-    out = export(scenario_from_args(args), args.output)
+    out = export(scenario_from_args(args), args.output, args.force)
     print(f"wrote {out}")
     return 0

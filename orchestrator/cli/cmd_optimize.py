@@ -65,6 +65,8 @@ def register(sub) -> None:
     p.add_argument("--checkpoint", type=Path, default=None, metavar="FILE",
                    help="checkpoint written after every generation (default OUT/optimize.ckpt)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    p.add_argument("--force", action="store_true",
+                   help="replace --checkpoint FILE even if it is not an optimize checkpoint")
     add_jobs_arguments(p, "evaluate in N local processes (default 1)",
                        scheduler="evaluate on a Dask distributed cluster (e.g. tcp://host:8786)")
     g = p.add_argument_group("scenario")
@@ -147,6 +149,17 @@ def _check_past_fade_in(road: str, road_params: dict, duration: float) -> None:
                          f"use --duration > {t_full:.2f} s (default 20)")
 
 
+def _is_checkpoint(path: Path) -> bool:
+    """Whether the file at `path` is an optimize checkpoint (its format tag, first key)."""
+    from ..studies.optimize import CHECKPOINT_FORMAT
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(256).decode("utf-8", "replace")
+    except OSError:
+        return False
+    return head.lstrip().startswith("{") and f'"{CHECKPOINT_FORMAT}"' in head
+
+
 def main(args) -> int:
     from ..studies.optimize import optimize
     from ..studies.scaleout import make_executor
@@ -154,6 +167,10 @@ def main(args) -> int:
     if args.resume and args.out is None and args.checkpoint is None:
         raise InputError("--resume: no checkpoint given: name the study's --out folder (or --checkpoint)")
     checkpoint = args.checkpoint or (args.out / "optimize.ckpt" if args.out else None)
+    if checkpoint is not None:  # replaced after every generation: a regular file, and ours
+        from ..files import check_output
+        check_output(checkpoint, f"--checkpoint {checkpoint}", names=("checkpoint",),
+                     ours=None if args.resume else _is_checkpoint, force=args.force)
     if args.resume and not checkpoint.exists():
         raise InputError(f"--resume: no checkpoint {checkpoint}")
     out = ResultFolder(args.out, "optimize", keep=(checkpoint,)).claim().path

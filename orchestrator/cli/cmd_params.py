@@ -28,6 +28,8 @@ def register(sub) -> None:
                    help="also draw the isolator's quasi-static vertical force-deflection and "
                         "tangent stiffness curves per mount, as parameterised (QZS: working "
                         "range marked)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the --plot file even if stretcher-fmi did not write it")
     p.set_defaults(func=main)
 
 
@@ -267,6 +269,9 @@ def main(args) -> int:
     if args.plot is not None:
         if args.plot.suffix.lower() not in (".png", ".pdf", ".svg"):
             raise InputError(f"--plot {args.plot}: expected a .png, .pdf or .svg file name")
+        from ..files import check_output, has_mark
+        check_output(args.plot, f"--plot {args.plot}", ours=has_mark, force=args.force,
+                     names=("plot",))
         path = plot_isolator_curves(isolator_curves(scenario_from_args(args)), args.plot)
         print(f"isolator curves in {path}", file=sys.stderr if args.json else sys.stdout)
     if args.json:

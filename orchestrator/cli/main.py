@@ -81,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
         release_all()
         from ..cosim.ssp_archive import remove_extracted
         remove_extracted()  # the .ssp archives unpacked for this command
+        from ..cosim.fmu_build import remove_transient
+        remove_transient()  # a cache made for this command alone
 
 
 def _end_children() -> None:

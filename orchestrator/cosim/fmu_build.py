@@ -84,17 +84,37 @@ def sources_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def default_cache_dir() -> Path:
-    """The cache folder of this source version: ``$STRETCHER_FMI_CACHE`` (else
-    ``$XDG_CACHE_HOME/stretcher-fmi``, else ``~/.cache/stretcher-fmi``) / ``fmus-<hash>``.
+def cache_root() -> Path:
+    """The folder the caches of every source version sit in: ``$STRETCHER_FMI_CACHE``, else
+    ``$XDG_CACHE_HOME/stretcher-fmi``, else ``~/.cache/stretcher-fmi``. As the XDG Base
+    Directory specification says of its variables, an empty value counts as unset and a
+    relative one is ignored (said in one line on stderr for STRETCHER_FMI_CACHE): a relative
+    cache would be a different one in every working folder, and would leave builds in it.
 
     Returns
     -------
     Path
     """
-    root = os.environ.get("STRETCHER_FMI_CACHE")
-    base = Path(root) if root else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "stretcher-fmi"
-    return base / f"fmus-{sources_hash()}"
+    import sys
+    root = os.environ.get("STRETCHER_FMI_CACHE", "")
+    if root and os.path.isabs(root):
+        return Path(root)
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    base = (Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache") / "stretcher-fmi"
+    if root:
+        print(f"stretcher-fmi: STRETCHER_FMI_CACHE={root!r} is a relative path and is ignored "
+              f"(give an absolute one); using {base}", file=sys.stderr, flush=True)
+    return base
+
+
+def default_cache_dir() -> Path:
+    """The cache folder of this source version: `cache_root()` / ``fmus-<hash>``.
+
+    Returns
+    -------
+    Path
+    """
+    return cache_root() / f"fmus-{sources_hash()}"
 
 
 def prune_cache(keep: Path | None = None) -> list[Path]:
@@ -138,6 +158,7 @@ def ensure_fmus(cache_dir: Path | None = None, names: list[str] | None = None) -
     """
     import sys
     cache_dir = _usable(Path(cache_dir) if cache_dir else default_cache_dir())
+    mark_private(cache_dir)
     scripts = fmu_scripts()
     wanted = names or list(scripts)
     result = {}
@@ -220,18 +241,105 @@ def damage(fmu: Path) -> str | None:
     return None if actual == recorded else "its content differs from the one built"
 
 
+# characters a folder that FMUs are unpacked under may hold: pythonfmu's binary decodes the
+# resource URI fmpy builds from it in its own way, and a '%' sequence (a folder named
+# 'a%20b') crashes the process (docs/design.md §8)
+_PLAIN_PATH = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789/._-+~@,=")
+_CHOSEN: dict[str, Path] = {}
+
+
+def plain_path(path: Path) -> bool:
+    """Whether FMUs unpacked under `path` load in every host (ASCII letters, digits and
+    ``/._-+~@,=`` only)."""
+    return set(str(path)) <= _PLAIN_PATH
+
+
 def _usable(cache_dir: Path) -> Path:
-    """The cache folder, or a private one where it belongs to someone else (not writable)."""
-    import os
+    """The cache folder to build in and run from: `cache_dir` when it is this user's own
+    (created 0700; owned by this user and not writable by group or others, checked on every
+    use), else ``<tmp>/stretcher-fmi-<uid>/<name>`` under the same rules, else (that one is
+    another user's, or open to others) a fresh private folder made with mkdtemp, used by this
+    command and its workers and removed when the command ends. Nothing runs from a folder
+    another user could have written."""
     import sys
-    import tempfile
-    probe = next((d for d in [cache_dir, *cache_dir.parents] if d.exists()), None)
-    if probe is None or os.access(probe, os.R_OK | os.W_OK | os.X_OK):
-        return cache_dir
-    private = Path(tempfile.gettempdir()) / f"stretcher-fmi-{os.getuid()}" / cache_dir.name
-    print(f"stretcher-fmi: the FMU cache {cache_dir} is not writable by this user; using "
-          f"{private}", file=sys.stderr, flush=True)
-    return private
+
+    from ..files import private_folder
+    key = str(cache_dir)
+    if key in _CHOSEN:
+        return _CHOSEN[key]
+    why = None if plain_path(cache_dir) else "its path holds characters FMU hosts misread"
+    if why is None:
+        try:
+            chosen = private_folder(cache_dir)
+            probe = chosen / f".probe-{os.getpid()}"  # os.access says yes to root on a read-only disk
+            probe.touch()
+            probe.unlink()
+            _CHOSEN[key] = chosen
+            return chosen
+        except OSError as exc:
+            why = f"not usable ({exc.strerror})" if exc.strerror else str(exc)
+    shared = Path(tempfile.gettempdir()) / f"stretcher-fmi-{os.getuid()}"
+    try:
+        if not plain_path(shared):
+            raise PermissionError(f"{shared}: its path holds characters FMU hosts misread")
+        private_folder(shared)
+        chosen = private_folder(shared / cache_dir.name)
+        note = ""
+    except OSError as exc:
+        detail = str(exc) if not getattr(exc, "strerror", None) else f"{shared}: {exc.strerror}"
+        chosen = Path(tempfile.mkdtemp(prefix=f"sfmi_cache_{os.getuid()}_"))
+        os.environ["STRETCHER_FMI_CACHE"] = str(chosen)  # the workers of this command share it
+        _TRANSIENT.append(chosen)
+        chosen = private_folder(chosen / cache_dir.name)
+        note = f" ({detail}: not used); FMUs are built for this command only"
+    print(f"stretcher-fmi: the FMU cache {cache_dir} is not this user's own ({why}); using "
+          f"{chosen}{note}", file=sys.stderr, flush=True)
+    _CHOSEN[key] = chosen
+    return chosen
+
+
+_TRANSIENT: list[Path] = []
+_PRIVATE: set[str] = set()  # folders of this project's own FMUs (the cache, unpacked archives)
+
+
+def mark_private(folder: Path) -> None:
+    """Record `folder` as one the project made for its own FMUs (they unpack beside)."""
+    _PRIVATE.add(str(Path(folder).resolve()))
+
+
+def unpack_folder(fmu: Path) -> Path:
+    """Where the FMU at `fmu` is unpacked: beside it (``<name>.fmu.d``) in a folder of the
+    project's own (the cache, an unpacked archive), else in the cache's ``unpacked/<content
+    hash>/`` (a user's FMU: nothing is written beside it, and its folder's name, which FMU
+    hosts may misread, plays no part).
+
+    Parameters
+    ----------
+    fmu : Path
+
+    Returns
+    -------
+    Path
+    """
+    fmu = Path(fmu)
+    parent = fmu.parent.resolve()
+    if str(parent) in _PRIVATE or str(parent) in {str(p.resolve()) for p in _CHOSEN.values()}:
+        return fmu.with_name(fmu.name + ".d")
+    home = _usable(default_cache_dir())
+    try:
+        digest = _digest(fmu)[:16]
+    except OSError as exc:
+        raise InputError(f"cannot read the FMU: {exc.strerror or exc}", source=str(fmu)) from None
+    from ..files import private_folder
+    return private_folder(private_folder(home / "unpacked") / digest) / "fmu.d"
+
+
+def remove_transient() -> None:
+    """Remove the private cache folders made for this command alone (see `_usable`)."""
+    if os.environ.get("STRETCHER_FMI_CACHE") in {str(p) for p in _TRANSIENT}:
+        del os.environ["STRETCHER_FMI_CACHE"]
+    while _TRANSIENT:
+        shutil.rmtree(_TRANSIENT.pop(), ignore_errors=True)
 
 
 def build_in_subprocess(out_dir: Path, names: list[str]) -> None:

@@ -116,29 +116,40 @@ def unit_of(variable) -> str:
 
 
 def _extract(fmu_path: Path) -> str:
-    """Unpack an FMU once: next to it (`<name>.fmu.d/`, reused by later processes while the
-    FMU is unchanged) where that folder is writable, else into a temporary folder."""
+    """Unpack an FMU once, where `fmu_build.unpack_folder` says (reused by later processes
+    while the FMU is unchanged), after checking what it holds (`check_unpackable`): its
+    member names and sizes, a binary for its model identifier on this platform and, for a
+    pythonfmu FMU, the resources it starts from. Nothing is left behind when that fails."""
     import os
     import shutil
+    import zipfile
 
-    from fmpy import extract
+    from .archive_rules import extract_checked
+    from .fmu_build import unpack_folder
     key = str(fmu_path)
     if key in _EXTRACTED:
         return _EXTRACTED[key]
     fmu_path = Path(fmu_path)
-    target = fmu_path.with_name(fmu_path.name + ".d")
+    target = unpack_folder(fmu_path)
     stamp = target / ".source-mtime"
     mtime = str(fmu_path.stat().st_mtime_ns)
     if stamp.exists() and stamp.read_text() == mtime and _unpacked_intact(fmu_path, target):
         _EXTRACTED[key] = str(target)
         return _EXTRACTED[key]
+    check_unpackable(fmu_path)
     try:
-        tmp = tempfile.mkdtemp(prefix=".sfmi_", dir=fmu_path.parent)
-    except OSError:
-        _EXTRACTED[key] = extract(key, tempfile.mkdtemp(prefix="sfmi_"))
-        return _EXTRACTED[key]
-    extract(key, tmp)
-    Path(tmp, ".source-mtime").write_text(mtime)
+        tmp = tempfile.mkdtemp(prefix=".sfmi_", dir=target.parent)
+    except OSError as exc:
+        raise InputError(f"cannot unpack the FMU into {target.parent}: {exc.strerror or exc}",
+                         source=key) from None
+    try:
+        with zipfile.ZipFile(fmu_path) as zf:
+            extract_checked(zf, Path(tmp), key)
+        Path(tmp, "resources").mkdir(exist_ok=True)  # the resource URI names a folder that exists
+        Path(tmp, ".source-mtime").write_text(mtime)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     if target.exists():
         shutil.rmtree(target, ignore_errors=True)
     try:
@@ -147,6 +158,50 @@ def _extract(fmu_path: Path) -> str:
         shutil.rmtree(tmp, ignore_errors=True)
     _EXTRACTED[key] = str(target)
     return _EXTRACTED[key]
+
+
+def check_unpackable(fmu_path: Path) -> None:
+    """Refuse, in one line, an FMU this process could not start without crashing: member
+    names or sizes the archive rules refuse, no binary for its model identifier on this
+    platform, or a pythonfmu binary without the resources it loads its model from
+    (pythonfmu's library then ends the process with a segmentation fault).
+
+    Parameters
+    ----------
+    fmu_path : Path
+    """
+    import zipfile
+
+    from fmpy import platform, sharedLibraryExtension
+
+    from .archive_rules import check_members
+    key = str(fmu_path)
+    md = model_description(fmu_path)
+    if md.coSimulation is None:
+        raise InputError("no <CoSimulation> element (a co-simulation FMU is needed)", source=key)
+    mid = md.coSimulation.modelIdentifier
+    binary = f"binaries/{platform}/{mid}{sharedLibraryExtension}"
+    try:
+        with zipfile.ZipFile(fmu_path) as zf:
+            names = set(i.filename for i in check_members(zf, key))
+            if binary not in names:
+                have = sorted(n for n in names if n.startswith("binaries/") and not n.endswith("/"))
+                raise InputError(f"no binary {binary} for its model identifier '{mid}' on this "
+                                 f"platform (it has: {', '.join(have) or 'no binaries'})",
+                                 source=key)
+            libs = [n for n in names if n.startswith(f"binaries/{platform}/")
+                    and n.endswith(sharedLibraryExtension)]
+            if any(b"slavemodule.txt" in zf.read(n) for n in libs):  # a pythonfmu FMU
+                if "resources/slavemodule.txt" not in names:
+                    raise InputError("a pythonfmu FMU without resources/slavemodule.txt (its "
+                                     "resources/ folder is missing or incomplete): it cannot "
+                                     "start", source=key)
+                module = zf.read("resources/slavemodule.txt").decode("utf-8", "replace").strip()
+                if f"resources/{module}.py" not in names:
+                    raise InputError(f"a pythonfmu FMU whose model resources/{module}.py is "
+                                     f"missing: it cannot start", source=key)
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise InputError(f"not a readable FMU ({type(exc).__name__}: {exc})", source=key) from None
 
 
 def _unpacked_intact(fmu_path: Path, folder: Path) -> bool:

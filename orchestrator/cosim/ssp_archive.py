@@ -10,6 +10,7 @@ from pathlib import Path
 
 from stretcher_fmi.errors import InputError
 
+from .archive_rules import check_members, check_name, extract_checked
 from .system import System, read_ssd, write_ssd, write_ssv
 
 _LOADED: dict[str, tuple] = {}
@@ -68,14 +69,19 @@ def load_ssp_with_fmus(path: Path) -> tuple[System, dict[str, Path]]:
     if not zipfile.is_zipfile(path):
         raise InputError("not an SSP archive (zip with SystemStructure.ssd)", source=str(path))
     tmp = Path(tempfile.mkdtemp(prefix="sfmi_ssp_"))
+    from .fmu_build import mark_private
+    mark_private(tmp / "resources")  # its FMUs unpack beside them, removed with it
     try:
         with zipfile.ZipFile(path) as zf:
             if "SystemStructure.ssd" not in zf.namelist():
                 raise InputError("SSP archive has no SystemStructure.ssd", source=str(path))
-            zf.extractall(tmp)
+            extract_checked(zf, tmp, str(path))  # names and sizes checked before unpacking
     except ZIP_ERRORS as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise InputError(f"damaged SSP archive ({exc})", source=str(path)) from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     try:
         system = read_ssd(tmp / "SystemStructure.ssd")
         fmus = {p.stem: p for p in (tmp / "resources").glob("*.fmu")}
@@ -95,6 +101,7 @@ def _check_fmu_archive(fmu: Path, ssp: Path) -> None:
     """An FMU inside the archive that is no readable zip (truncated, emptied) is bad input."""
     try:
         with zipfile.ZipFile(fmu) as zf:
+            check_members(zf, f"{ssp}: resources/{fmu.name}")
             bad = zf.testzip()
             if "modelDescription.xml" not in zf.namelist():
                 raise InputError(f"resources/{fmu.name} has no modelDescription.xml", source=str(ssp))
@@ -105,23 +112,40 @@ def _check_fmu_archive(fmu: Path, ssp: Path) -> None:
         raise InputError(f"resources/{fmu.name} is damaged (bad CRC in {bad})", source=str(ssp))
 
 
-def check_target(out: Path) -> Path:
-    """The path an .ssp is to be written to, checked before any work (nothing is created).
+ZIP_COMMENT = b"stretcher-fmi export-ssp"  # marks an archive as the project's own
+
+
+def written_by_us(path: Path) -> bool:
+    """Whether the file at `path` is an .ssp that export-ssp wrote (its zip comment)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return zf.comment == ZIP_COMMENT
+    except ZIP_ERRORS + (OSError,):
+        return False
+
+
+def check_target(out: Path, force: bool = False) -> Path:
+    """The path an .ssp is to be written to, checked before any work (nothing is created):
+    a regular file there is replaced only if export-ssp wrote it, or with `force`.
 
     Parameters
     ----------
     out : Path
+    force : bool
 
     Returns
     -------
     Path
     """
     import os
+
+    from ..files import check_output
     out = Path(out)
     if out.suffix != ".ssp":
         raise InputError(f"output file must end in .ssp, got '{out.name}'")
-    if out.is_dir():
+    if out.is_dir() and not out.is_symlink():
         raise InputError(f"{out} is a folder; give the archive's file name")
+    check_output(out, str(out), ours=written_by_us, force=force)
     base = next(d for d in out.absolute().parents if d.exists())  # "/" exists
     if not base.is_dir():
         raise InputError(f"the folder of {out}: not a folder (a file of that name, or one on "
@@ -153,7 +177,12 @@ def write_ssp(system: System, parameters: dict[str, dict], fmu_paths: dict[str, 
         The file written.
     """
     from ..files import make_folder
-    out = check_target(out)
+    out = check_target(out, force=True)  # the caller checked whose file it is
+    for name, el in system.elements.items():  # names become members of the archive
+        check_name(name, "component name", system.name)
+        if not _plain_stem(el.source):
+            raise InputError(f"component '{name}': source {el.source!r} is not a plain file "
+                             f"name", source=system.name)
     make_folder(out.parent, f"the folder of {out}")
     with tempfile.TemporaryDirectory(prefix="sfmi_export_") as tmp:
         tmp = Path(tmp)
@@ -164,6 +193,7 @@ def write_ssp(system: System, parameters: dict[str, dict], fmu_paths: dict[str, 
         partial = out.with_name(f".{out.name}.{os.getpid()}.partial")
         try:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+                zf.comment = ZIP_COMMENT
                 zf.write(tmp / "SystemStructure.ssd", "SystemStructure.ssd")
                 for name in system.elements:
                     zf.write(tmp / "resources" / f"{name}.ssv", f"resources/{name}.ssv")
@@ -173,3 +203,9 @@ def write_ssp(system: System, parameters: dict[str, dict], fmu_paths: dict[str, 
         finally:
             partial.unlink(missing_ok=True)
     return out
+
+
+def _plain_stem(source: str) -> bool:
+    """A component source (an FMU's file stem) that is safe as an archive member name."""
+    from .archive_rules import member_problem
+    return member_problem(source) is None and "/" not in source and not source.startswith(".")

@@ -405,18 +405,22 @@ def read_ssd(path: Path, ssv_root: Path | None = None) -> System:
     sysel = root.find(_q("ssd", "System"))
     if sysel is None:
         raise InputError("no ssd:System element", source=str(path))
+    from .archive_rules import check_name, inside
     base = ssv_root or path.parent
     elements = {}
     for comp in sysel.iter(_q("ssd", "Component")):
         name, source = comp.get("name"), comp.get("source", "")
         if not name or not source.endswith(".fmu"):
             raise InputError(f"component '{name}' has no .fmu source", source=str(path))
+        check_name(name, "component name", str(path))  # names become file names
+        inside(path.parent, source, f"component '{name}': source", str(path))
         params = {}
         for binding in comp.iter(_q("ssd", "ParameterBinding")):
-            if binding.get("source"):
-                ssv = base / binding.get("source")
+            if binding.get("source"):  # read from inside the archive (folder) only
+                what = f"component '{name}': parameter binding source"
+                ssv = inside(base, binding.get("source"), what, str(path))
                 if not ssv.exists():
-                    ssv = base / Path(binding.get("source")).name
+                    ssv = inside(base, Path(ssv).name, what, str(path))
                 params.update(read_ssv(ssv))
         if name in elements:
             raise InputError(f"component '{name}' appears twice", source=str(path))
