@@ -187,7 +187,20 @@ def private_folder(path: Path) -> Path:
     why = foreign(path)
     if why:
         raise PermissionError(f"{path} {why}")
+    try:  # and no one else may swap it: its parent is ours or root's, closed or sticky (/tmp)
+        st = os.stat(path.parent)
+    except OSError as exc:
+        raise PermissionError(f"{path.parent} cannot be read ({exc.strerror or exc})") from None
+    if st.st_uid not in (os.geteuid(), 0):
+        raise PermissionError(f"{path.parent} belongs to another user (uid {st.st_uid})")
+    if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
+        raise PermissionError(f"{path.parent} is writable by {_who(st.st_mode)} (mode "
+                              f"{stat.S_IMODE(st.st_mode):04o})")
     return path
+
+
+def _who(mode: int) -> str:
+    return {0o022: "group and others", 0o020: "group", 0o002: "others"}[mode & 0o022]
 
 
 def foreign(path: Path) -> str | None:
@@ -202,7 +215,7 @@ def foreign(path: Path) -> str | None:
     if st.st_uid != os.geteuid():
         return f"belongs to another user (uid {st.st_uid})"
     if st.st_mode & 0o022:
-        return f"is writable by {'group and others' if st.st_mode & 0o022 == 0o022 else 'group' if st.st_mode & 0o020 else 'others'} (mode {stat.S_IMODE(st.st_mode):04o})"
+        return f"is writable by {_who(st.st_mode)} (mode {stat.S_IMODE(st.st_mode):04o})"
     return None
 
 
@@ -245,6 +258,8 @@ class ResultFolder:
     def claim(self) -> "ResultFolder":
         import time
         self.path = self._create()
+        for name in self.owned:  # a FIFO, device or link where a result file goes: refused
+            check_output(self.path / name, f"out {self.path}", names=("out",))
         self._since = time.time() - 1.0  # file times may lag the clock a little
         lock = self.path / self.LOCK
         for _ in range(2):
@@ -271,8 +286,6 @@ class ResultFolder:
             break
         else:
             raise InputError(f"cannot lock the output folder {self.path}")
-        for name in self.owned:  # a FIFO, device or link where a result file goes: refused
-            check_output(self.path / name, f"out {self.path}", names=("out",))
         self._clear_earlier_run()
         return self
 
