@@ -283,6 +283,17 @@ def hostile_cases():
     case("run --out with a symlink for summary.json",
          lambda t, c: ((t / "o").mkdir() or link(t / "o" / "summary.json", victim(t)) and [*run, t / "o"], {}), 2,
          ["summary.json", "a symbolic link"], lambda t: unchanged(t / "precious.txt")(t))
+    case("evaluate's default plot onto a user's file beside the CSV",
+         lambda t, c: (victim(t, "good_third_octave.png") and ["evaluate", signal_csv(t / "good.csv")], {}),
+         0, ["plot: not written", "good_third_octave.png", "not written by stretcher-fmi"],
+         lambda t: unchanged(t / "good_third_octave.png")(t))
+    case("build --out with a FIFO named like an FMU",
+         lambda t, c: ((t / "b").mkdir() or fifo(t / "b" / "Road.fmu") and ["build", "--out", t / "b"], {}),
+         2, ["--out", "Road.fmu", "a FIFO"])
+    case("build --out onto a user's file named like an FMU",
+         lambda t, c: ((t / "b").mkdir() or victim(t / "b", "Vehicle.fmu") and ["build", "--out", t / "b"], {}),
+         2, ["Vehicle.fmu", "not written by stretcher-fmi", "--force"],
+         lambda t: unchanged(t / "b" / "Vehicle.fmu")(t))
     # -- archives and references are read from inside the archive only ---------------------------
     sys_run = lambda p, t: ["run", "--system", p, *SHORT, "--out", t / "o"]  # noqa: E731
     occ_bind = lambda to: (lambda s: s.replace('source="resources/Occupant.ssv"', f'source="{to}"'))  # noqa: E731
@@ -480,3 +491,21 @@ def test_a_hostile_file_is_refused_or_harmless(outcomes, cid):
         after = snapshot(t)
         assert {k: v for k, v in after.items() if before.get(k) != v} == {}
         assert set(before) - set(after) == set()
+
+
+def test_the_project_s_own_files_are_replaced_and_a_user_s_with_force(tmp_path, fmu_paths):
+    out = tmp_path / "sys.ssp"
+    for _ in range(2):  # an archive export-ssp wrote is its own to replace
+        p = cli("export-ssp", out, "--duration", "1", cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+    mine = victim(tmp_path, "notes.ssp")
+    p = cli("export-ssp", mine, "--duration", "1", "--force", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert zipfile.is_zipfile(mine)
+    csv_path = signal_csv(tmp_path / "seat.csv")
+    for _ in range(2):  # so is a plot it drew
+        p = cli("evaluate", csv_path, "--plot", tmp_path / "third.png", cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+    p = cli("evaluate", csv_path, "--plot", victim(tmp_path, "mine.png"), "--force", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "mine.png").read_bytes().startswith(b"\x89PNG")

@@ -20,7 +20,20 @@ def register(sub) -> None:
     p.add_argument("--prune-cache", action="store_true",
                    help="also remove the cached FMUs of other source versions (the cache is "
                         "$STRETCHER_FMI_CACHE or ~/.cache/stretcher-fmi; ~10 MB per version)")
+    p.add_argument("--force", action="store_true",
+                   help="replace files in --out named like an FMU even if this project did "
+                        "not build them")
     p.set_defaults(func=main)
+
+
+def _our_fmu(path) -> bool:
+    """Whether the file at `path` is an FMU this project built (its physics bundle)."""
+    import zipfile
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return any(n.startswith("resources/sfmi_") for n in zf.namelist())
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return False
 
 
 def main(args) -> int:
@@ -38,6 +51,10 @@ def main(args) -> int:
         return 0 if ok else 1
     from ..files import make_folder
     make_folder(args.out, f"--out {args.out}")  # an unusable --out is found before the build
+    from ..files import check_output
+    for name in fmu_scripts():  # only regular files of ours are replaced
+        check_output(args.out / f"{name}.fmu", f"--out {args.out}", ours=_our_fmu,
+                     force=args.force, names=("out",))
     if args.prune_cache:
         removed = prune_cache()
         print(f"removed {len(removed)} cached FMU folder(s) of other source versions"

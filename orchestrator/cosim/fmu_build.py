@@ -323,9 +323,9 @@ def unpack_folder(fmu: Path) -> Path:
     """
     fmu = Path(fmu)
     parent = fmu.parent.resolve()
-    if str(parent) in _PRIVATE or str(parent) in {str(p.resolve()) for p in _CHOSEN.values()}:
-        return fmu.with_name(fmu.name + ".d")
     home = _usable(default_cache_dir())
+    if str(parent) in _PRIVATE or parent == home.resolve():
+        return fmu.with_name(fmu.name + ".d")
     try:
         digest = _digest(fmu)[:16]
     except OSError as exc:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..files import write_json
+from ..files import atomic_write, write_json
 from .design_study import LIMIT_MM, ROADS, TARGETS, _eta
 
 CLASS_ORDER = ("passive", "adjustable passive", "semi-active", "active")
@@ -304,6 +304,6 @@ def write_report(study: dict, out: Path) -> dict:
         figs["psd"] = df.psd_figure(details, labels, out / "psd.png")
         figs["bump"] = df.bump_figure(details, labels, out / "bump.png")
     md = markdown(study, ver, figs)
-    (out / "report.md").write_text(md)
+    atomic_write(out / "report.md", lambda p: p.write_text(md))  # a link there is not followed
     write_json(out / "study.json", {**study, "verdicts": ver})
     return {"report": out / "report.md", "figures": figs, "verdicts": ver}

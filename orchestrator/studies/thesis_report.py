@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..files import write_figure, write_json
+from ..files import atomic_write, write_figure, write_json
 from .thesis import (
     LIMIT_MM,
     ROADS,
@@ -78,7 +78,7 @@ def write_report(study: dict, out: Path) -> dict:
     checks = issue_checks(study)
     checks.update(thesis_checks(study))
     md = markdown(study, checks)
-    (out / "report.md").write_text(md)
+    atomic_write(out / "report.md", lambda p: p.write_text(md))  # a link there is not followed
     slim = {k: v for k, v in study.items() if k != "runs"}
     slim["runs"] = {n: {k: v for k, v in r.items() if k != "evaluations"}
                     for n, r in study["runs"].items()}
