@@ -96,6 +96,16 @@ def fifo(path: Path) -> Path:
     return path
 
 
+def device(path: Path) -> Path:
+    """A character device like /dev/full at `path` (the test's own node: a failing check
+    must not turn the machine's /dev/full into a file)."""
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, 7))
+    except PermissionError:
+        pytest.skip("cannot make a device node here")
+    return path
+
+
 def link(path: Path, to: Path) -> Path:
     path.symlink_to(to)
     return path
@@ -234,8 +244,8 @@ def hostile_cases():
     # -- only regular files are replaced; a file not ours only with --force ----------------------
     ev = lambda t, plot: ["evaluate", signal_csv(t / "good.csv"), "--plot", plot]  # noqa: E731
     case("evaluate --plot /dev/full",
-         lambda t, c: (ev(t, "/dev/full"), {}), 2, ["--plot", "/dev/full", "a character device"],
-         still(Path("/dev/full"), stat.S_ISCHR, "a device"))
+         lambda t, c: (ev(t, device(t / "full.png")), {}), 2, ["--plot", "full.png", "a character device"],
+         lambda t: still(t / "full.png", stat.S_ISCHR, "a device")(t))
     case("evaluate --plot onto a FIFO",
          lambda t, c: (ev(t, fifo(t / "f.png")), {}), 2, ["--plot", "f.png", "a FIFO"],
          lambda t: still(t / "f.png", stat.S_ISFIFO, "a FIFO")(t))
@@ -248,9 +258,9 @@ def hostile_cases():
     case("params --plot onto a user's file",
          lambda t, c: (["params", "--plot", victim(t, "curves.png")], {}), 2,
          ["curves.png", "not written by stretcher-fmi"], lambda t: unchanged(t / "curves.png")(t))
-    case("params --plot a link to /dev/null",
-         lambda t, c: (["params", "--plot", link(t / "n.png", Path("/dev/null"))], {}),
-         2, ["n.png", "a symbolic link"], still(Path("/dev/null"), stat.S_ISCHR, "a device"))
+    case("params --plot a link to a device",
+         lambda t, c: (["params", "--plot", link(t / "n.png", device(t / "full"))], {}),
+         2, ["n.png", "a symbolic link"], lambda t: still(t / "full", stat.S_ISCHR, "a device")(t))
     opt = ["optimize", "--var", "Isolator.kz=2000:40000", "--gens", "1", "--pop", "4", "--duration", "2",
            "--checkpoint"]
     case("optimize --checkpoint onto a user's file",
@@ -267,8 +277,8 @@ def hostile_cases():
     case("optimize --resume from a FIFO",
          lambda t, c: ([*opt, fifo(t / "ck"), "--resume", "--out", t / "o"], {}), 2, ["--checkpoint", "a FIFO"])
     case("optimize --checkpoint /dev/full",
-         lambda t, c: ([*opt, "/dev/full", "--out", t / "o"], {}), 2, ["/dev/full", "a character device"],
-         still(Path("/dev/full"), stat.S_ISCHR, "a device"))
+         lambda t, c: ([*opt, device(t / "full"), "--out", t / "o"], {}), 2, ["full", "a character device"],
+         lambda t: still(t / "full", stat.S_ISCHR, "a device")(t))
     case("export-ssp onto a user's file",
          lambda t, c: (["export-ssp", victim(t, "notes.ssp")], {}), 2, ["notes.ssp", "not written by stretcher-fmi"],
          lambda t: unchanged(t / "notes.ssp")(t))
