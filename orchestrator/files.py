@@ -42,7 +42,7 @@ def not_regular(path: Path) -> str | None:
     ...); None when nothing is there or a regular file is."""
     try:
         mode = os.lstat(path).st_mode
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # nothing there (the caller says why not)
         return None
     except OSError as exc:
         return f"unreadable ({exc.strerror or exc})"
