@@ -180,14 +180,7 @@ def private_folder(path: Path) -> Path:
     if not path.is_absolute():
         raise PermissionError(f"{path} is a relative path")
     path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        os.mkdir(path, 0o700)
-    except FileExistsError:
-        pass
-    why = foreign(path)
-    if why:
-        raise PermissionError(f"{path} {why}")
-    try:  # and no one else may swap it: its parent is ours or root's, closed or sticky (/tmp)
+    try:  # no one else may swap it: its parent is ours or root's, closed or sticky (/tmp)
         st = os.stat(path.parent)
     except OSError as exc:
         raise PermissionError(f"{path.parent} cannot be read ({exc.strerror or exc})") from None
@@ -196,6 +189,13 @@ def private_folder(path: Path) -> Path:
     if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
         raise PermissionError(f"{path.parent} is writable by {_who(st.st_mode)} (mode "
                               f"{stat.S_IMODE(st.st_mode):04o})")
+    try:
+        os.mkdir(path, 0o700)
+    except FileExistsError:
+        pass
+    why = foreign(path)
+    if why:
+        raise PermissionError(f"{path} {why}")
     return path
 
 

@@ -233,6 +233,26 @@ def hostile_cases():
     case("cache folder writable by the group", lambda t, c: cache_elsewhere(t, c, mode=0o775),
          0, ["writable by group"], tmpdir_clean)
 
+    def private_modes(t):
+        home = t / "tmpdir" / f"stretcher-fmi-{os.getuid()}"
+        for folder in (home, home / f"fmus-{CTX_HASH[0]}"):
+            assert stat.S_IMODE(os.stat(folder).st_mode) == 0o700, folder
+    case("cache fallback made fresh",
+         lambda t, c: ([*run, t / "o"], {"STRETCHER_FMI_CACHE": "/dev/null"}),
+         0, ["/dev/null/fmus-", "cannot be created"], private_modes, tmpdir_clean)
+
+    def linked_cache(t, c):
+        theirs = own_cache_copy(c, t / "theirs")
+        for q in [theirs, *theirs.rglob("*")]:
+            os.chown(q, FOREIGN_UID, FOREIGN_UID)
+        own_cache_copy(c, t / "tmpdir" / f"stretcher-fmi-{os.getuid()}")
+        os.chmod(t / "tmpdir" / f"stretcher-fmi-{os.getuid()}", 0o700)
+        (t / "mine").mkdir()
+        link(t / "mine" / theirs.name, theirs)  # the cache of this version, a link to theirs
+        return [*run, t / "o"], {"STRETCHER_FMI_CACHE": str(t / "mine")}
+    case("cache folder a link to another user's", linked_cache,
+         0, ["belongs to another user", f"stretcher-fmi-{os.getuid()}"], tmpdir_clean)
+
     def xdg(t, c, cache=None, xdg_home=None):
         own_cache_copy(c, t / "home" / ".cache" / "stretcher-fmi")
         return [*run, t / "o"], {"STRETCHER_FMI_CACHE": cache, "XDG_CACHE_HOME": xdg_home,
@@ -252,6 +272,8 @@ def hostile_cases():
     case("evaluate --plot onto a symlink",
          lambda t, c: (ev(t, link(t / "l.png", victim(t))), {}), 2, ["l.png", "a symbolic link"],
          lambda t: unchanged(t / "precious.txt")(t), lambda t: still(t / "l.png", stat.S_ISLNK, "a link")(t))
+    case("evaluate --plot onto a folder",
+         lambda t, c: ((t / "d.png").mkdir() or ev(t, t / "d.png"), {}), 2, ["--plot", "d.png", "a folder"])
     case("evaluate --plot onto a user's file",
          lambda t, c: (ev(t, victim(t, "mine.png")), {}), 2, ["mine.png", "not written by stretcher-fmi", "--force"],
          lambda t: unchanged(t / "mine.png")(t))
@@ -290,6 +312,9 @@ def hostile_cases():
     case("run --out with a FIFO for results.csv",
          lambda t, c: ((t / "o").mkdir() or fifo(t / "o" / "results.csv") and [*run, t / "o"], {}), 2,
          ["--out", "results.csv", "a FIFO"], lambda t: still(t / "o" / "results.csv", stat.S_ISFIFO, "a FIFO")(t))
+    case("run --out with a folder for results.csv",
+         lambda t, c: ((t / "o" / "results.csv").mkdir(parents=True) or [*run, t / "o"], {}), 2,
+         ["results.csv", "a folder"])
     case("run --out with a symlink for summary.json",
          lambda t, c: ((t / "o").mkdir() or link(t / "o" / "summary.json", victim(t)) and [*run, t / "o"], {}), 2,
          ["summary.json", "a symbolic link"], lambda t: unchanged(t / "precious.txt")(t))
@@ -318,6 +343,16 @@ def hostile_cases():
     case("ssd: component name with a comma",
          lambda t, c: (sys_run(ssp(c, t / "a.ssp", ssd=lambda s: rename_component(s, "Occupant", "Occ,upant")), t), {}),
          2, ["Occ,upant", "not a plain name"])
+    case("ssd: component name of 65 characters",
+         lambda t, c: (sys_run(ssp(c, t / "a.ssp", ssd=lambda s: rename_component(s, "Occupant", "O" * 65)), t), {}),
+         2, ["O" * 65, "at most 64 characters"])
+    case("ssd: component source a file URI",
+         lambda t, c: (sys_run(ssp(c, t / "a.ssp", ssd=lambda s: s.replace('source="resources/Road.fmu"',
+                                                                             f'source="file://{t}/Road.fmu"')), t), {}),
+         2, ["component 'Road': source", "a URI scheme"])
+    case("ssp: 20 001 members",
+         lambda t, c: (sys_run(ssp(c, t / "a.ssp", add=[(f"resources/pad/{k}.txt", b"") for k in range(20001)]), t), {}),
+         2, ["20", "members, more than the 20000"])
     case("ssd: component source an absolute path",
          lambda t, c: (sys_run(ssp(c, t / "a.ssp", ssd=lambda s: s.replace('source="resources/Road.fmu"',
                                                                              f'source="{t}/evil/Road.fmu"')), t), {}),
@@ -413,6 +448,7 @@ def nothing_at_cwd(t):
 
 
 CASES = hostile_cases()
+CTX_HASH: list[str] = []  # the source hash, once the module's fixture knows it
 
 
 @pytest.fixture(scope="module")
@@ -429,6 +465,7 @@ def ctx(tmp_path_factory, fmu_paths):
             chunk = bytes(1 << 20)
             for _ in range(1024):
                 fh.write(chunk)
+    CTX_HASH[:] = [sources_hash()]
     return {"fmus": dict(fmu_paths), "ssp": out, "big_ssp": big, "hash": sources_hash()}
 
 

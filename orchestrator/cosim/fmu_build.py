@@ -101,10 +101,14 @@ def cache_root() -> Path:
         return Path(root)
     xdg = os.environ.get("XDG_CACHE_HOME", "")
     base = (Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache") / "stretcher-fmi"
-    if root:
+    if root and not _SAID:
         print(f"stretcher-fmi: STRETCHER_FMI_CACHE={root!r} is a relative path and is ignored "
               f"(give an absolute one); using {base}", file=sys.stderr, flush=True)
+        _SAID.append(root)
     return base
+
+
+_SAID: list[str] = []
 
 
 def default_cache_dir() -> Path:
@@ -267,7 +271,7 @@ def _usable(cache_dir: Path) -> Path:
     key = str(cache_dir)
     if key in _CHOSEN:
         return _CHOSEN[key]
-    why = None if plain_path(cache_dir) else "its path holds characters FMU hosts misread"
+    why = None if plain_path(cache_dir) else f"{cache_dir}: its path holds characters FMU hosts misread"
     if why is None:
         try:
             chosen = private_folder(cache_dir)
@@ -277,7 +281,7 @@ def _usable(cache_dir: Path) -> Path:
             _CHOSEN[key] = chosen
             return chosen
         except OSError as exc:
-            why = f"not usable ({exc.strerror})" if exc.strerror else str(exc)
+            why = f"{cache_dir} cannot be created or written ({exc.strerror})" if exc.strerror else str(exc)
     shared = Path(tempfile.gettempdir()) / f"stretcher-fmi-{os.getuid()}"
     try:
         if not plain_path(shared):
@@ -292,8 +296,8 @@ def _usable(cache_dir: Path) -> Path:
         _TRANSIENT.append(chosen)
         chosen = private_folder(chosen / cache_dir.name)
         note = f" ({detail}: not used); FMUs are built for this command only"
-    print(f"stretcher-fmi: the FMU cache {cache_dir} is not this user's own ({why}); using "
-          f"{chosen}{note}", file=sys.stderr, flush=True)
+    print(f"stretcher-fmi: the FMU cache is not used ({why}); using {chosen}{note}",
+          file=sys.stderr, flush=True)
     _CHOSEN[key] = chosen
     return chosen
 
