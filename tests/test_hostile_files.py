@@ -403,6 +403,14 @@ def hostile_cases():
              lambda t, c, f=folder: (["run", "--isolator-fmu", user_fmu(c, t / f), *SHORT, "--out", t / "o"],
                                      {}),
              0, [], no_leftovers(lambda t, f=folder: t / f), tmpdir_clean)
+    case("compare --jobs 2 on an archive: both workers unpack its FMUs",
+         lambda t, c: (["compare", "Damped", "WireRope", "--system", c["ssp"], "--jobs", "2",
+                        "--duration", "0.5", "--out", t / "o"], {}),
+         0, [], tmpdir_clean)
+    case("compare --jobs 2 with a user FMU in an odd folder",
+         lambda t, c: (["compare", "Damped", "--isolator-fmu", user_fmu(c, t / "a%20b;#"), "--jobs", "2",
+                        "--duration", "0.5", "--out", t / "o"], {}),
+         0, [], tmpdir_clean, no_leftovers(lambda t: t / "a%20b;#"))
     case("user FMU without resources/",
          lambda t, c: (["run", "--isolator-fmu", user_fmu(c, t / "fmu", drop=lambda n: n.startswith("resources/")),
                         *SHORT, "--out", t / "o"], {}),

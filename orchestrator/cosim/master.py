@@ -150,12 +150,17 @@ def _extract(fmu_path: Path) -> str:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    if target.exists():
-        shutil.rmtree(target, ignore_errors=True)
     try:
-        os.replace(tmp, target)
-    except OSError:  # another process put it there first
-        shutil.rmtree(tmp, ignore_errors=True)
+        os.rename(tmp, target)  # refused while another process's unpacked copy is there
+    except OSError:
+        if stamp.exists() and stamp.read_text() == mtime and _unpacked_intact(fmu_path, target):
+            shutil.rmtree(tmp, ignore_errors=True)  # another process unpacked it first: in use
+        else:  # a damaged or outdated copy: replaced
+            shutil.rmtree(target, ignore_errors=True)
+            try:
+                os.rename(tmp, target)
+            except OSError:
+                shutil.rmtree(tmp, ignore_errors=True)
     _EXTRACTED[key] = str(target)
     return _EXTRACTED[key]
 
