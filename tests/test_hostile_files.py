@@ -27,16 +27,12 @@ SHORT = ["--duration", "0.5", "--no-plots"]
 
 
 def cli(*args, cwd, env=None, timeout=300):
+    """The CLI as a user runs it; `env` adds variables to this one's (None: removes one)."""
     full = {k: v for k, v in os.environ.items() if k not in (env or {}) or env[k] is not None}
     full.update({k: v for k, v in (env or {}).items() if v is not None})
     full["MPLBACKEND"] = "Agg"
     return subprocess.run([sys.executable, "-m", "orchestrator.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=timeout, cwd=cwd, env=full)
-
-
-def without(env: dict, *names) -> dict:
-    """An env for `cli` with these variables removed."""
-    return {**env, **{n: None for n in names}}
 
 
 # ---- hostile files ----------------------------------------------------------------------------
@@ -179,9 +175,19 @@ def planted_cache(ctx, t: Path, owner=FOREIGN_UID, mode=0o755) -> Path:
         from orchestrator.cosim.fmu_build import record_digest
         record_digest(folder / f"{name}.fmu")
     for p in [home, *home.rglob("*")]:
-        os.chown(p, owner, owner)
+        _chown(p, owner)
         os.chmod(p, mode if p.is_dir() else 0o644)
     return folder
+
+
+def _chown(path: Path, uid: int) -> None:
+    """Give `path` to another user (root only: the case is skipped otherwise)."""
+    if uid == os.getuid():
+        return
+    try:
+        os.chown(path, uid, uid)
+    except PermissionError:
+        pytest.skip("only root can give a folder to another user")
 
 
 def own_cache_copy(ctx, root: Path) -> Path:
@@ -226,7 +232,7 @@ def hostile_cases():
             os.chmod(theirs, mode)
         if owner is not None:
             for q in [theirs, *theirs.rglob("*")]:
-                os.chown(q, owner, owner)
+                _chown(q, owner)
         return [*run, t / "o"], {"STRETCHER_FMI_CACHE": str(theirs)}
     case("cache folder of another user", lambda t, c: cache_elsewhere(t, c, owner=FOREIGN_UID),
          0, ["belongs to another user", f"stretcher-fmi-{os.getuid()}"], tmpdir_clean)
@@ -244,7 +250,7 @@ def hostile_cases():
     def linked_cache(t, c):
         theirs = own_cache_copy(c, t / "theirs")
         for q in [theirs, *theirs.rglob("*")]:
-            os.chown(q, FOREIGN_UID, FOREIGN_UID)
+            _chown(q, FOREIGN_UID)
         own_cache_copy(c, t / "tmpdir" / f"stretcher-fmi-{os.getuid()}")
         os.chmod(t / "tmpdir" / f"stretcher-fmi-{os.getuid()}", 0o700)
         (t / "mine").mkdir()
