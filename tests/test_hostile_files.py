@@ -387,6 +387,7 @@ def hostile_cases():
     case("bare ssd: binding a link that leads outside",
          lambda t, c: bare(t, c, "resources/out.ssv", lambda p: link(p, victim(t, "outside.ssv"))),
          2, ["out.ssv", "leads outside"])
+    case("run --system a FIFO", lambda t, c: (sys_run(fifo(t / "pipe.ssp"), t), {}), 2, ["pipe.ssp", "a FIFO"])
     case("ssp: a 1 GB member of a small archive",
          lambda t, c: (sys_run(c["big_ssp"], t), {}), 2,
          ["resources/padding.bin", "1024 MiB", "256 MiB"], tmpdir_clean)

@@ -59,6 +59,10 @@ def load_ssp_with_fmus(path: Path) -> tuple[System, dict[str, Path]]:
     path = Path(path)
     if not path.exists():
         raise InputError("system file not found", source=str(path))
+    if not path.is_file():  # a FIFO or device would hang the reader (a link to a file is read)
+        from ..files import not_regular
+        raise InputError(f"is {not_regular(path.resolve()) or 'not a regular file'}, not a "
+                         f"system file", source=str(path))
     if path.suffix == ".ssd":
         system = read_ssd(path)
         fmus = {p.stem: p for p in (path.parent / "resources").glob("*.fmu")}
