@@ -222,6 +222,7 @@ def hostile_cases():
          lambda t, c: (planted_cache(c, t, owner=os.getuid(), mode=0o777) and [*run, t / "o"],
                        {"STRETCHER_FMI_CACHE": "/dev/null", "TMPDIR": str(t / "tmpdir")}),
          0, ["writable by group and others"], not_run, tmpdir_clean)
+
     def cache_elsewhere(t, c, mode=None, owner=None):
         """STRETCHER_FMI_CACHE on a built copy with that mode and owner; the fallback in
         TMPDIR holds a copy of this user's own (so neither run builds)."""

@@ -80,6 +80,9 @@ def load_ssp_with_fmus(path: Path) -> tuple[System, dict[str, Path]]:
             if "SystemStructure.ssd" not in zf.namelist():
                 raise InputError("SSP archive has no SystemStructure.ssd", source=str(path))
             extract_checked(zf, tmp, str(path))  # names and sizes checked before unpacking
+    except InputError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     except ZIP_ERRORS as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise InputError(f"damaged SSP archive ({exc})", source=str(path)) from None
@@ -87,7 +90,10 @@ def load_ssp_with_fmus(path: Path) -> tuple[System, dict[str, Path]]:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     try:
-        system = read_ssd(tmp / "SystemStructure.ssd")
+        try:
+            system = read_ssd(tmp / "SystemStructure.ssd")
+        except InputError as exc:  # named by the archive, not by the folder it was unpacked to
+            raise InputError(str(exc).replace(str(tmp), str(path)), names=exc.names) from None
         fmus = {p.stem: p for p in (tmp / "resources").glob("*.fmu")}
         for el in system.elements.values():
             if el.source not in fmus:
@@ -109,6 +115,8 @@ def _check_fmu_archive(fmu: Path, ssp: Path) -> None:
             bad = zf.testzip()
             if "modelDescription.xml" not in zf.namelist():
                 raise InputError(f"resources/{fmu.name} has no modelDescription.xml", source=str(ssp))
+    except InputError:
+        raise
     except ZIP_ERRORS + (OSError,) as exc:
         raise InputError(f"resources/{fmu.name} is damaged ({type(exc).__name__}: {exc})",
                          source=str(ssp)) from None
