@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # system runs through subprocesses
+
 FOREIGN_UID = 65534  # nobody
 SHORT = ["--duration", "0.5", "--no-plots"]
 
