@@ -131,8 +131,8 @@ def _extract(fmu_path: Path) -> str:
         return _EXTRACTED[key]
     fmu_path = Path(fmu_path)
     target = unpack_folder(fmu_path)
-    stamp = target / ".source-mtime"
-    mtime = str(fmu_path.stat().st_mtime_ns)
+    stamp = target / ".source-sha256"  # the content it was unpacked from (two copies of one
+    mtime = _sha256(fmu_path)           # user FMU share one folder, whatever their times)
     if stamp.exists() and stamp.read_text() == mtime and _unpacked_intact(fmu_path, target):
         _EXTRACTED[key] = str(target)
         return _EXTRACTED[key]
@@ -146,7 +146,7 @@ def _extract(fmu_path: Path) -> str:
         with zipfile.ZipFile(fmu_path) as zf:
             extract_checked(zf, Path(tmp), key)
         Path(tmp, "resources").mkdir(exist_ok=True)  # the resource URI names a folder that exists
-        Path(tmp, ".source-mtime").write_text(mtime)
+        Path(tmp, stamp.name).write_text(mtime)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -163,6 +163,14 @@ def _extract(fmu_path: Path) -> str:
                 shutil.rmtree(tmp, ignore_errors=True)
     _EXTRACTED[key] = str(target)
     return _EXTRACTED[key]
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as exc:
+        raise InputError(f"cannot read the FMU: {exc.strerror or exc}", source=str(path)) from None
 
 
 def check_unpackable(fmu_path: Path) -> None:
