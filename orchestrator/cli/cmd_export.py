@@ -11,12 +11,14 @@ def register(sub) -> None:
                        description="Write the system with every parameter as the run would set "
                                    "it, so another SSP-capable FMI master (e.g. libcosim) can run it.")
     p.add_argument("output", type=Path, metavar="OUT.ssp")
+    p.add_argument("--force", action="store_true",
+                   help="replace OUT.ssp even if it is a file export-ssp did not write")
     add_scenario_arguments(p)
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
     from ..cosim.ssp_export import export
-    out = export(scenario_from_args(args), args.output)
+    out = export(scenario_from_args(args), args.output, args.force)
     print(f"wrote {out}")
     return 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def export(scenario, output: Path) -> Path:
+def export(scenario, output: Path, force: bool = False) -> Path:
     """Write the scenario's system as an .ssp: every FMU, and per component an .ssv with
     every parameter it has (declared defaults, .ssv values, road preset, derived static
     loads, overrides), so another master runs exactly what `run` would."""
@@ -14,7 +14,7 @@ def export(scenario, output: Path) -> Path:
     from .master import model_description
     from .scenario import check_components, flush_notes, load_system, parameters_for, user_fmu_paths
     from .ssp_archive import check_target, write_ssp
-    check_target(output)  # an unusable OUT.ssp is found before the FMUs are built
+    check_target(output, force)  # an unusable OUT.ssp is found before the FMUs are built
     system = load_system(scenario)
     params = parameters_for(system, scenario)
     check_components(system, params)  # never export a system the run would refuse
