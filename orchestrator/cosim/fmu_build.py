@@ -248,7 +248,7 @@ def damage(fmu: Path) -> str | None:
 
 # characters a folder that FMUs are unpacked under may hold: pythonfmu's binary decodes the
 # resource URI fmpy builds from it in its own way, and a '%' sequence (a folder named
-# 'a%20b') crashes the process (docs/design.md §10)
+# 'a%20b') crashes the process (docs/design.md §11)
 _PLAIN_PATH = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789/._-+~@,=")
 _CHOSEN: dict[str, Path] = {}
 
