@@ -32,13 +32,19 @@ def register(subparsers) -> None:
                     "results.csv, compare.csv and shock.csv of run, compare and shock as they "
                     "are. A record shorter than the lowest band needs (8.65 s for 0.5 Hz) is "
                     "evaluated with a warning; its unresolved bands are left out.")
-    p.add_argument("csv", metavar="FILE.csv", help="CSV file: header line, one row per sample")
+    p.add_argument("csv", metavar="FILE",
+                   help="measured record: CSV (header line, one row per sample; units in the "
+                        "header or a units row, ';' with decimal commas, time in s or ms), "
+                        "MDF4 (.mf4, .mdf), TDMS (.tdms), MATLAB (.mat v5 or v7.3) or UFF 58 "
+                        "(.uff, .unv); the binary formats need pip install "
+                        "\"stretcher-fmi[daq]\"")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--time-column", metavar="NAME",
                      help="name of the time column in s (default: time, t, time_s ...)")
     src.add_argument("--fs", type=decimal, metavar="HZ", help="sample rate, if no time column")
     p.add_argument("--column", action="append", default=[], metavar="NAME[=WEIGHTING]",
-                   help="channel to evaluate, optionally with its weighting (Wk, Wd, Wc, We, "
+                   help="channel to evaluate (its name, or a pattern such as '*acc*z*'), "
+                        "optionally with its weighting (Wk, Wd, Wc, We, "
                         "Wj, Wb, Wf); repeatable; default: every column named as an "
                         "acceleration ([Instance.]location_a<axis>[:label], location_<axis>), "
                         "weighting from the name and posture (z: Wk, x/y: Wd, head: Wj); "
@@ -72,67 +78,163 @@ def _parse_columns(specs: list[str]) -> list[tuple[str, str | None]]:
     return out
 
 
-def _accelerations(path, skipped: list):
-    """Column picker for the default: acceleration names (`parse_channel`); the others are
-    appended to `skipped`; none at all is an error."""
-    from stretcher_fmi.comfort.evaluate import parse_channel
+_GLOB = set("*?[")
 
-    def pick(names):
-        keep = [n for n in names if parse_channel(n)]
+
+def _is_acceleration(name: str, unit: str | None) -> str | None:
+    """Why a channel is not taken by default (None: it is an acceleration with an axis)."""
+    from stretcher_fmi.comfort.evaluate import parse_channel
+    from stretcher_fmi.records import units as U
+    if unit:
+        hit = U.lookup(unit)
+        if not hit:
+            return f"unit {unit}"
+        if hit[0] != U.ACCELERATION:
+            return hit[0]
+    return None if parse_channel(name) else ("no axis in its name" if unit else "name")
+
+
+def _accelerations(path, skipped: list):
+    """Column picker for the default: accelerations (by unit, and by a name with an axis,
+    `parse_channel`); the others are appended to `skipped`; none at all is an error."""
+
+    def pick(names, units=None):
+        units = units or {}
+        keep = [n for n in names if _is_acceleration(n, units.get(n)) is None]
         skipped.extend(n for n in names if n not in keep)
         if not keep:
             raise InputError(f"cannot infer a weighting for any column ({', '.join(names)}): "
                              f"name them as --column NAME=WEIGHTING (Wk, Wd, Wj ...)",
                              source=str(path))
         return keep
+    pick.takes_units = True
     return pick
+
+
+def _chosen(path, specs, names):
+    """The channel names the --column specs select (a name or a glob pattern) among `names`,
+    with their weightings; a spec that selects nothing is an error."""
+    import fnmatch
+    from stretcher_fmi.records import units as U
+    out = {}
+    for name, weighting in specs:
+        if name in names:
+            hit = [name]
+        elif U.split_name_unit(name)[0] in names:
+            hit = [U.split_name_unit(name)[0]]
+        else:
+            low = name.lower()
+            hit = [n for n in names if n.lower() == low] or \
+                [n for n in names if fnmatch.fnmatchcase(n.lower(), low)]
+        if not hit:
+            raise InputError(f"no channel {name!r}"
+                             f"{' matches' if _GLOB & set(name) else ''}; channels: "
+                             f"{', '.join(names)}", source=str(path))
+        for n in hit:
+            out.setdefault(n, weighting)
+    return out
+
+
+def load_channels(path, specs, fs=None, time_column=None, f_low=0.5):
+    """(Record, the chosen names -> weighting or None, skipped names, notes) of any format
+    `stretcher_fmi.records` reads; accelerations in m/s²."""
+    from stretcher_fmi.comfort.octave import HALF_BAND
+    from stretcher_fmi.records import FORMATS, read_record, readers
+    from stretcher_fmi.records import units as U
+    path = Path(path)
+    skipped, notes = [], []
+    if FORMATS.get(path.suffix.lower(), "CSV") == "CSV":
+        from stretcher_fmi.comfort.csvio import read_signal_csv
+        plain = specs and not any(_GLOB & set(n) for n, _ in specs)
+        if plain:
+            table = read_signal_csv(path, [n for n, _ in specs], fs=fs,
+                                    time_column=time_column, f_low=f_low)
+        else:
+            holder = {}
+
+            def select(names, units=None):
+                if specs:
+                    holder["chosen"] = _chosen(path, specs, names)
+                    return list(holder["chosen"])
+                return _accelerations(path, skipped)(names, units)
+            select.takes_units = True
+            table = read_signal_csv(path, None, fs=fs, time_column=time_column, f_low=f_low,
+                                    select=select)
+        record = readers.table_record(table)
+        names = list(record.channels)
+        chosen = _chosen(path, specs, names) if specs else dict.fromkeys(names)
+    else:
+        record = read_record(path, fs=fs, time_column=time_column)
+        names = list(record.channels)
+        if specs:
+            chosen = _chosen(path, specs, names)
+        else:
+            keep = _accelerations(path, skipped)(names, {n: c.source_unit for n, c in
+                                                        record.channels.items()})
+            chosen = dict.fromkeys(keep)
+        for n in chosen:
+            c = record.channels[n]
+            if c.fs / 2.0 <= f_low * HALF_BAND:
+                raise InputError(f"channel {n!r}: sample rate {c.fs:g} Hz is too low for the "
+                                 f"{f_low:g} Hz 1/3-octave band", source=str(path))
+            if c.source_unit is None:
+                notes.append(f"channel {n!r} has no unit in the file: taken as m/s²")
+    for n in chosen:
+        c = record.channels[n]
+        if c.source_unit and c.quantity != U.ACCELERATION:
+            what = f"a {c.quantity}" if c.quantity else f"in {c.source_unit!r}"
+            raise InputError(f"channel {n!r} is {what}, not an acceleration (units: "
+                             f"{U.describe(U.ACCELERATION)})", source=str(path))
+    return record, chosen, skipped, notes
 
 
 def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumbent",
                   method="fft", f_low=0.5) -> dict:
-    """Summaries of the channels of a CSV file: {"fs", "duration_s", "channels", "total",
-    "skipped" (columns that are not accelerations by name), "warnings"}."""
+    """Summaries of the channels of a measured file (CSV, MDF, TDMS, MAT, UFF): {"fs",
+    "duration_s", "format", "channels", "total", "skipped" (channels that are not
+    accelerations), "units" (channel -> 'g → m/s²' for those converted), "notes",
+    "warnings"}."""
     from stretcher_fmi import comfort
     from stretcher_fmi.comfort.octave import min_duration
 
     specs = _parse_columns(columns or [])
-    given = {}
     for name, weighting in specs:
         if weighting:
             try:
-                given[name] = comfort.get_weighting(weighting)
+                comfort.get_weighting(weighting)
             except InputError as exc:
                 raise InputError(f"--column {name}={weighting}: {exc}") from None
-    skipped = []
-    table = comfort.read_signal_csv(path, [n for n, _ in specs] or None, fs=fs,
-                                    time_column=time_column, f_low=f_low,
-                                    select=_accelerations(path, skipped))
-    names = [n for n, _ in specs] if specs else list(table.columns)
+    record, chosen, skipped, notes = load_channels(path, specs, fs, time_column, f_low)
     channels = {}
-    for name in dict.fromkeys(names):
-        w = given.get(name)
-        if w is None:
-            try:
-                w = comfort.get_weighting(comfort.default_weighting(name, posture))
-            except InputError as exc:
-                raise InputError(str(exc), source=str(path)) from None
+    for name, wname in chosen.items():
+        c = record.channels[name]
         try:
-            channels[name] = comfort.summarize_channel(table.columns[name], table.fs, w,
-                                                       method, f_low=f_low)
+            w = comfort.get_weighting(wname or comfort.default_weighting(name, posture))
+        except InputError as exc:
+            raise InputError(str(exc), source=str(path)) from None
+        try:
+            summary = comfort.summarize_channel(c.data, c.fs, w, method, f_low=f_low)
         except InputError as exc:
             raise InputError(f"column {name!r}: {exc}", source=str(path)) from None
+        summary.update(fs_hz=c.fs, unit="m/s²", unit_in_file=c.source_unit)
+        channels[name] = summary
     warnings = []
     need = min_duration(f_low)
-    if table.duration < need:
+    duration = min(record.channels[n].duration for n in channels)
+    if duration < need:
         oct_ = next(iter(channels.values()))["third_octave"]
         first = next((fc for fc, ok in zip(oct_["centre_hz"], oct_["resolved"]) if ok), None)
         below = f"below {first:g} Hz" if first is not None else "all"
-        warnings.append(f"record of {table.duration:.3g} s is shorter than the {need:.3g} s "
+        warnings.append(f"record of {duration:.3g} s is shorter than the {need:.3g} s "
                         f"the {f_low:g} Hz 1/3-octave band needs: the bands {below} are "
                         f"unresolved (left out of the band table and plot); a_w, VDV and "
-                        f"MTVV are those of this {table.duration:.3g} s record")
-    return {"fs": table.fs, "duration_s": table.duration, "channels": channels,
-            "total": _total(channels, posture), "skipped": skipped, "warnings": warnings}
+                        f"MTVV are those of this {duration:.3g} s record")
+    first = record.channels[next(iter(channels))]
+    units = {n: record.channels[n].unit_note() for n in channels
+             if record.channels[n].unit_note()}
+    return {"fs": first.fs, "duration_s": first.duration, "format": record.format,
+            "channels": channels, "total": _total(channels, posture), "skipped": skipped,
+            "units": units, "notes": notes, "warnings": warnings}
 
 
 def _total(channels: dict, posture: str) -> dict | None:
@@ -167,8 +269,19 @@ def short_names(names) -> dict:
 def format_table(path, result: dict, posture: str, width: int = 100) -> str:
     ch = result["channels"]
     nw = max(len("channel"), *(len(n) for n in ch)) + 2
-    lines = [f"{path}: fs = {result['fs']:g} Hz, {result['duration_s']:.4g} s, "
-             f"posture {posture}",
+    rates = {n: s["fs_hz"] for n, s in ch.items() if "fs_hz" in s}
+    if len(set(rates.values())) > 1:
+        fs_text = "fs = " + ", ".join(f"{v:g} Hz ({n})" for n, v in rates.items())
+        dur = ", ".join(f"{s['duration_s']:.4g} s" for s in ch.values())
+    else:
+        fs_text, dur = f"fs = {result['fs']:g} Hz", f"{result['duration_s']:.4g} s"
+    fmt = result.get("format", "CSV")
+    lines = [f"{path}: {'' if fmt == 'CSV' else fmt + ', '}{fs_text}, {dur}, "
+             f"posture {posture}"]
+    if result.get("units"):
+        lines.append("units converted to m/s²: " + ", ".join(
+            f"{n} ({note.split(' → ')[0]})" for n, note in result["units"].items()))
+    lines += [
              f"{'channel':<{nw}}{'weight':<8}{'a_w m/s2':>10}{'VDV m/s1.75':>13}"
              f"{'MTVV m/s2':>11}{'crest':>7}{'L_aw dB':>9}  comfort (ISO 2631-1 Annex C)"]
     for name, s in ch.items():
@@ -326,8 +439,11 @@ def run(args) -> int:
         print(json.dumps(result["channels"], indent=2, allow_nan=False))
     else:
         print(format_table(path, result, args.posture))
+    for note in result.get("notes", []):
+        print(f"note: {note}", file=info)
     if result["skipped"]:
-        print(f"skipped (not accelerations by name): {', '.join(result['skipped'])}", file=info)
+        print(f"skipped (not accelerations by name or unit): {', '.join(result['skipped'])}",
+              file=info)
     if not_drawn:
         print(f"not drawn (all bands below 1e-{DECADES} of the largest): "
               f"{', '.join(not_drawn)}", file=info)

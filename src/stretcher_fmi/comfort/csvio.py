@@ -2,7 +2,22 @@
 
 Format: one header line of column names, then one row per sample; comma, semicolon or tab
 separated (taken from the header); lines starting with '#' and blank lines are skipped. The
-sample rate comes from a time column (seconds; uniform steps within 1 %) or is given as `fs`.
+sample rate comes from a time column (uniform steps within 1 %) or is given as `fs`.
+
+The shapes a data logger's export takes are recognised:
+
+- a unit at the end of a header, in brackets or parentheses: ``Time [s]``, ``Acc Z [m/s²]``,
+  ``acc_z (g)`` (the column is then called ``Acc Z``, ``acc_z``);
+- a units row right under the header (``s;g;m/s²``, also bracketed: ``[s];[g]``);
+- decimal commas (``0,981``) with a ``;`` or tab separator (or in quoted cells);
+- a time column in ms, µs or min (from its unit, or a name ending in ``_ms``), converted to s;
+- accelerations in g, mg, mm/s² or cm/s² converted to m/s², displacements in mm, cm, µm to m
+  (`stretcher_fmi.records.units`); a column without a unit is taken as SI (m/s², s).
+
+A shape that cannot be read unambiguously is refused in one line that says which shapes were
+seen: decimal commas with a ``,`` separator (unquoted: the fields split), cells mixing decimal
+commas and points, a units row that disagrees with the header's units, a time unit that is
+not one of s, ms, µs, min.
 
 Every problem raises `stretcher_fmi.errors.InputError` with one line naming the file and the
 column or line: unreadable file, empty file, duplicate or empty column names, ragged rows,
@@ -23,9 +38,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..records import units as U
 from .octave import HALF_BAND
 
-TIME_NAMES = ("time", "t", "time_s", "t_s", "time[s]", "time (s)", "seconds")
+TIME_NAMES = ("time", "t", "time_s", "t_s", "time[s]", "time (s)", "seconds", "zeit",
+              "time_ms", "t_ms")
 FREQUENCY_NAMES = ("frequency_hz", "frequency", "freq", "freq_hz", "f_hz", "f (hz)")
 SAMPLING_TOLERANCE = 0.01  # relative deviation of a time step from the median step
 
@@ -53,6 +70,8 @@ class SignalTable:
     columns: dict[str, np.ndarray] = field(default_factory=dict)
     time: np.ndarray | None = None
     time_column: str | None = None
+    units: dict[str, str] = field(default_factory=dict)  # column -> unit as in the file
+    shape: str = ""   # the logger shapes seen ("';' separator, decimal commas, ..."), or ""
 
     @property
     def n_samples(self) -> int:
@@ -77,7 +96,25 @@ def _fail(path, message, names=()):
     raise InputError(message, source=str(path), names=names)
 
 
-def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
+def _is_number(cell: str) -> bool:
+    return bool(_PLAIN.fullmatch(cell.strip()))
+
+
+_COMMA_NUMBER = re.compile(r"[+-]?\d+,\d*([eE][+-]?\d+)?")
+
+
+def _unit_cell(cell: str) -> str | None:
+    """A units-row cell's unit ('[g]' or 'g' → 'g'), '' for an empty cell, None otherwise."""
+    c = cell.strip()
+    if not c:
+        return ""
+    if len(c) > 2 and c[0] in "[(" and c[-1] in "])":
+        return c[1:-1].strip()
+    return c if U.lookup(c) else None
+
+
+def _read_rows(path: Path):
+    """(header names, units per name, data rows [(line, cells)], shapes seen)."""
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
@@ -93,20 +130,66 @@ def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
     if header_line.count(delim) == 0:
         delim = ","
     parsed = csv.reader([ln for _, ln in lines], delimiter=delim)
-    header = [h.strip() for h in next(parsed)]
+    raw_header = [h.strip() for h in next(parsed)]
     rows = [(lineno, row) for (lineno, _), row in zip(lines[1:], parsed)]
-    for i, name in enumerate(header):
+    seen = [] if delim == "," else [{";": "';' separator", "\t": "tab separator"}[delim]]
+    for i, name in enumerate(raw_header):
         if not name:
             _fail(path, f"column {i + 1} of the header has no name")
-    seen = set()
-    for name in header:
-        if name in seen:
-            _fail(path, f"column name {name!r} appears twice in the header")
-        seen.add(name)
+    header, units = [], {}
+    for h in raw_header:
+        name, unit = U.split_name_unit(h)
+        header.append(name)
+        if unit is not None:
+            units[name] = unit
+    if units:
+        seen.append("units in the header")
+    names = set()
+    for raw, name in zip(raw_header, header):
+        if name in names:
+            _fail(path, f"column name {name!r} appears twice in the header"
+                        + (f" (as {raw!r})" if raw != name else ""))
+        names.add(name)
+    # a units row right under the header: no cell a number, every cell a unit or empty
+    if rows and len(rows[0][1]) == len(header):
+        cells = [c.strip() for c in rows[0][1]]
+        found = [_unit_cell(c) for c in cells]
+        if not any(_is_number(c) or _COMMA_NUMBER.fullmatch(c) for c in cells) and \
+                all(u is not None for u in found) and any(found):
+            seen.append("a units row")
+            for name, u in zip(header, found):
+                if not u:
+                    continue
+                if name in units and U.normalise(units[name]) != U.normalise(u):
+                    _fail(path, f"column {name!r}: the header says {units[name]!r}, the units "
+                                f"row (line {rows[0][0]}) {u!r}")
+                units[name] = u
+            rows = rows[1:]
     for lineno, row in rows:
         if len(row) != len(header):
-            _fail(path, f"line {lineno} has {len(row)} fields, the header has {len(header)}")
-    return header, rows
+            hint = ""
+            if delim == "," and any(_COMMA_NUMBER.search(ln) for _, ln in lines[1:3]):
+                hint = (" (decimal commas with a ',' separator split the fields: export with "
+                        "';' as separator, or decimal points)")
+            _fail(path, f"line {lineno} has {len(row)} fields, the header has "
+                        f"{len(header)}{hint}")
+    # decimal commas: accepted when no cell of the file uses a decimal point
+    comma = point = None
+    for lineno, row in rows:
+        for c in row:
+            c = c.strip()
+            if comma is None and _COMMA_NUMBER.fullmatch(c):
+                comma = lineno
+            elif point is None and "." in c and _is_number(c):
+                point = lineno
+        if comma is not None and point is not None:
+            _fail(path, f"mixes decimal commas (line {comma}) and decimal points (line "
+                        f"{point}); seen: {', '.join(seen + ['decimal commas'])}")
+    if comma is not None:
+        seen.append("decimal commas")
+        rows = [(lineno, [c.replace(",", ".") if _COMMA_NUMBER.fullmatch(c.strip()) else c
+                          for c in row]) for lineno, row in rows]
+    return header, units, rows, ", ".join(seen)
 
 
 # Largest magnitude an acceleration channel may hold: 1e4 m/s² (about 1000 g) is far beyond
@@ -115,7 +198,8 @@ ACCELERATION_LIMIT = 1e4
 _PLAIN = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
 
 
-def _column(path, rows, index: int, name: str, limit: float | None = None) -> np.ndarray:
+def _column(path, rows, index: int, name: str, limit: float | None = None,
+            factor: float = 1.0) -> np.ndarray:
     cells = [row[index].strip() for _, row in rows]
     for (lineno, _), cell in zip(rows, cells):
         if not _PLAIN.fullmatch(cell):
@@ -129,20 +213,38 @@ def _column(path, rows, index: int, name: str, limit: float | None = None) -> np
     if bad.size:
         lineno = rows[bad[0]][0]
         _fail(path, f"line {lineno}, column {name!r} has {cells[bad[0]]!r}, not a finite number")
+    values = values * factor
     if limit is not None:
         big = np.flatnonzero(np.abs(values) > limit)
         if big.size:
             lineno = rows[big[0]][0]
-            _fail(path, f"line {lineno}, column {name!r} has {cells[big[0]]!r}: beyond "
-                        f"{limit:g} m/s², not an acceleration")
+            _fail(path, f"line {lineno}, column {name!r} has {cells[big[0]]!r}"
+                        f"{' (' + U.SI[U.ACCELERATION] + ' after conversion)' if factor != 1 else ''}"
+                        f": beyond {limit:g} m/s², not an acceleration")
     return values
 
 
-def _find_time_column(header) -> str | None:
+def _find_time_column(header, units=None) -> str | None:
     for name in header:
         if name.strip().lower() in TIME_NAMES:
             return name
+    for name in header:  # a column in a time unit: 'Zeitstempel [ms]'
+        hit = U.lookup((units or {}).get(name, ""))
+        if hit and hit[0] == U.TIME:
+            return name
     return None
+
+
+def _time_factor(path, name: str, units: dict) -> float:
+    """Seconds per unit of the time column: its unit, else a name ending in _ms."""
+    unit = units.get(name)
+    if unit is None:
+        return 1e-3 if name.strip().lower().endswith("_ms") else 1.0
+    hit = U.lookup(unit)
+    if not hit or hit[0] != U.TIME:
+        _fail(path, f"time column {name!r} is in {unit!r}, not a time unit "
+                    f"({U.describe(U.TIME)})")
+    return hit[1]
 
 
 def _sample_rate_from_time(path, rows, t: np.ndarray, name: str) -> float:
@@ -200,10 +302,27 @@ def read_signal_csv(path, columns=None, fs: float | None = None,
     path = Path(path)
     if fs is not None and time_column is not None:
         _fail(path, "give either a time column or a sample rate, not both")
-    header, rows = _read_rows(path)
+    header, units, rows, shape = _read_rows(path)
+    try:
+        return _read_table(path, header, units, rows, shape, columns, fs, time_column, f_low,
+                           select)
+    except InputError as exc:
+        if not shape or "seen:" in str(exc):
+            raise
+        raise InputError(f"{exc} (seen: {shape})", names=exc.names) from None
+
+
+def _strip_unit(name, header):
+    """A name as given (``'Acc Z [g]'``) or as the header holds it (``'Acc Z'``)."""
+    if name is None or name in header:
+        return name
+    return U.split_name_unit(name)[0]
+
+
+def _read_table(path, header, units, rows, shape, columns, fs, time_column, f_low, select):
     if len(rows) < 2:
         _fail(path, f"has {len(rows)} data row(s); at least 2 are needed")
-
+    time_column = _strip_unit(time_column, header)
     if fs is not None:
         try:
             fs = float(fs)
@@ -211,9 +330,9 @@ def read_signal_csv(path, columns=None, fs: float | None = None,
             _fail(path, f"sample rate {fs!r} is not a number")
         if not math.isfinite(fs) or fs <= 0.0:
             _fail(path, f"sample rate must be positive and finite, got {fs:g} Hz")
-        tname = _find_time_column(header) if time_column is None else None
+        tname = _find_time_column(header, units) if time_column is None else None
     else:
-        tname = time_column if time_column is not None else _find_time_column(header)
+        tname = time_column if time_column is not None else _find_time_column(header, units)
         freq = [h for h in header if h.strip().lower() in FREQUENCY_NAMES]
         if tname is None and freq:
             _fail(path, f"is a frequency-domain table (column {freq[0]!r}), not a record "
@@ -229,9 +348,10 @@ def read_signal_csv(path, columns=None, fs: float | None = None,
         if not names:
             _fail(path, "has no signal columns besides the time column")
         if select is not None:
-            names = select(names)
+            names = select(names, {n: units[n] for n in names if n in units}) \
+                if getattr(select, "takes_units", False) else select(names)
     else:
-        names = list(columns)
+        names = [_strip_unit(n, header) for n in columns]
         for name in names:
             if name not in header:
                 _fail(path, f"no column {name!r}; columns: {', '.join(header)}")
@@ -240,10 +360,19 @@ def read_signal_csv(path, columns=None, fs: float | None = None,
 
     t = None
     if fs is None:
-        t = _column(path, rows, header.index(tname), tname)
+        t = _column(path, rows, header.index(tname), tname,
+                    factor=_time_factor(path, tname, units))
         fs = _sample_rate_from_time(path, rows, t, tname)
-    data = {name: _column(path, rows, header.index(name), name, ACCELERATION_LIMIT) for name in names}
+    data = {}
+    for name in names:
+        hit = U.lookup(units[name]) if name in units else None
+        limit = ACCELERATION_LIMIT if name not in units or (hit and hit[0] == U.ACCELERATION) \
+            else None
+        data[name] = _column(path, rows, header.index(name), name, limit,
+                             factor=hit[1] if hit else 1.0)
 
     if fs / 2.0 <= f_low * HALF_BAND:
         _fail(path, f"sample rate {fs:g} Hz is too low for the {f_low:g} Hz 1/3-octave band")
-    return SignalTable(str(path), float(fs), data, t, tname if t is not None else None)
+    return SignalTable(str(path), float(fs), data, t, tname if t is not None else None,
+                       {n: units[n] for n in list(data) + ([tname] if tname else [])
+                        if n in units}, shape)

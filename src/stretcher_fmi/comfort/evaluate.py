@@ -64,8 +64,9 @@ _NOT_ACCELERATION = re.compile(
 
 
 def channel_base(name: str) -> str:
-    """A column name without the FMU instance ('Occupant.deck_az' → 'deck_az') and without a
-    ':label' suffix (shock.csv's 'deck_az:Damped'), in lower case.
+    """A column name without the FMU instance ('Occupant.deck_az' → 'deck_az'), a logger's
+    channel group ('Floor/acc_z' → 'acc_z') and a ':label' suffix (shock.csv's
+    'deck_az:Damped'), in lower case, blanks and hyphens as '_' ('Acc Z' → 'acc_z').
 
     Parameters
     ----------
@@ -77,7 +78,8 @@ def channel_base(name: str) -> str:
     str
     """
     base = name.strip().split(":", 1)[0]
-    return base.rsplit(".", 1)[-1].strip().lower()
+    base = base.rsplit("/", 1)[-1]  # a logger's group/name
+    return re.sub(r"[\s\-]+", "_", base.rsplit(".", 1)[-1].strip().lower())
 
 
 def parse_channel(name: str) -> tuple[str, str] | None:
