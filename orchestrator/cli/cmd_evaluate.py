@@ -103,7 +103,9 @@ def _accelerations(path, skipped: list):
         keep = [n for n in names if _is_acceleration(n, units.get(n)) is None]
         skipped.extend(n for n in names if n not in keep)
         if not keep:
-            raise InputError(f"cannot infer a weighting for any column ({', '.join(names)}): "
+            why = {n: _is_acceleration(n, units.get(n)) for n in names}
+            listed = ", ".join(n if why[n] == "name" else f"{n} ({why[n]})" for n in names)
+            raise InputError(f"cannot infer a weighting for any column ({listed}): "
                              f"name them as --column NAME=WEIGHTING (Wk, Wd, Wj ...)",
                              source=str(path))
         return keep

@@ -2,14 +2,16 @@
 
 numpy + standard library only (runs inside the Road FMU).
 
-File format (SI units: s, m/s² or m):
+File format (SI units: s, m/s² or m, unless the header or a units row says otherwise):
 - optional lines starting with '#' (comments) and blank lines are skipped;
 - the first other line is the header; delimiter ',', ';' or tab (whichever the header
-  uses), else whitespace;
+  uses), else whitespace; the logger shapes of `records.dialect` are read (units in the
+  header or a units row under it, decimal commas with ';' or tab);
 - a time column named `time` or `t` (or any name starting with `time`, e.g. `time_s`);
 - four channels `fl`, `fr`, `rl`, `rr` (front-left, front-right, rear-left, rear-right),
   also accepted with a prefix ending in '_', '-', '.' or ' ' (e.g. `acc_fl`, `z-rr`);
-  names are case-insensitive and a trailing unit in brackets is ignored (`acc_fl [m/s2]`);
+  names are case-insensitive; a trailing unit in brackets converts the channel to SI
+  (`acc_fl [g]`, `z_rr [mm]`, `time [ms]`; `records.units`) and must fit the kind read;
   other columns are ignored.
 - time strictly increasing with a uniform step (jitter up to 1 % of the step, e.g. from
   rounding, is removed by linear resampling onto the exact uniform grid).
@@ -27,7 +29,6 @@ Displacement records are used as given minus their mean; velocity by central dif
 """
 from __future__ import annotations
 
-import csv
 import math
 import re
 from dataclasses import dataclass
@@ -37,6 +38,8 @@ import numpy as np
 
 from .errors import InputError
 from .ports import WHEELS
+from .records.dialect import read_logger_csv
+from .records.units import ACCELERATION, DISPLACEMENT, TIME, describe, lookup, split_name_unit
 from .road_profiles import fast_length
 
 KINDS = ("acceleration", "displacement")
@@ -117,20 +120,19 @@ def integrate_acceleration(a, dt: float, highpass: float = 0.3):
 
 
 def _norm(name: str) -> str:
-    name = re.sub(r"[\[(][^\])]*[\])]\s*$", "", name.strip())  # drop a trailing unit
-    return name.strip().lower()
+    return split_name_unit(name)[0].strip().lower()  # drop a trailing unit
 
 
 def _match_columns(header, source):
     names = [_norm(h) for h in header]
-    time_cols = [i for i, s in enumerate(names) if s == "t" or s.startswith("time")]
+    time_cols = [i for i, s in enumerate(names) if s in ("t", "zeit") or s.startswith("time")]
     if not time_cols:
         raise InputError("missing column 'time'", source=source)
     if len(time_cols) > 1:
         raise InputError(f"several time columns: {[header[i] for i in time_cols]}", source=source)
     cols = [time_cols[0]]
     for w in WHEELS:
-        hit = [i for i, s in enumerate(names) if re.fullmatch(rf"(.*[_\-. ])?{w}", s)]
+        hit = [i for i, s in enumerate(names) if re.fullmatch(rf"(.*[_\-. /])?{w}", s)]
         if not hit:
             raise InputError(f"missing column '{w}' (or '*_{w}')", source=source)
         if len(hit) > 1:
@@ -140,23 +142,29 @@ def _match_columns(header, source):
     return cols
 
 
+def axle_kind(units: dict, labels, source) -> str | None:
+    """What the axle channels hold by their units: "acceleration", "displacement", or None
+    (no unit given); InputError for a unit that is neither, or a mix."""
+    kinds = {}
+    for name in labels:
+        unit = units.get(name)
+        if unit is None:
+            continue
+        hit = lookup(unit)
+        if not hit or hit[0] not in KINDS:
+            raise InputError(f"column {name!r} is in {unit!r}: an axle channel is an "
+                             f"acceleration ({describe(ACCELERATION)}) or a displacement "
+                             f"({describe(DISPLACEMENT)})", source=source)
+        kinds[name] = hit[0]
+    if len(set(kinds.values())) > 1:
+        raise InputError("the axle channels mix accelerations and displacements: "
+                         + ", ".join(f"{n} [{units[n]}]" for n in kinds), source=source)
+    return next(iter(kinds.values()), None)
+
+
 def _read_table(path: Path, source: str):
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            lines = [(k, line) for k, line in enumerate(fh, 1)
-                     if line.strip() and not line.lstrip().startswith("#")]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read file: {getattr(exc, 'strerror', None) or exc}", source=source) from None
-    if not lines:
-        raise InputError("file is empty (no header line)", source=source)
-    head = lines[0][1]
-    delim = max(",;\t", key=head.count)
-    if head.count(delim) == 0:
-        rows = [(k, line.split()) for k, line in lines]
-    else:
-        rows = [(k, r) for (k, _), r in zip(lines, csv.reader([x for _, x in lines],
-                                                                delimiter=delim))]
-    return rows[0][1], rows[1:]
+    header, units, rows, _ = read_logger_csv(path, whitespace=True)
+    return header, units, rows
 
 
 def load_axle_csv(path, kind: str = "acceleration", highpass: float = 0.3) -> AxleRecord:
@@ -182,9 +190,22 @@ def load_axle_csv(path, kind: str = "acceleration", highpass: float = 0.3) -> Ax
     source = str(path)
     if kind not in KINDS:
         raise InputError(f"kind must be one of {KINDS}, got {kind!r}", source=source)
-    header, body = _read_table(Path(path), source)
+    header, units, body = _read_table(Path(path), source)
     cols = _match_columns(header, source)
     labels = [header[i].strip() for i in cols]
+    found = axle_kind(units, labels[1:], source)
+    if found is not None and found != kind:
+        raise InputError(f"the axle channels are {found}s ({units[labels[1]]}), read as "
+                         f"{kind}: set Road.csv_kind={KINDS.index(found)} ({found})",
+                         source=source)
+    scale = [1.0] * 5
+    for c, name in enumerate(labels):
+        if name in units:
+            hit = lookup(units[name])
+            if c == 0 and (not hit or hit[0] != TIME):
+                raise InputError(f"time column {name!r} is in {units[name]!r}, not a time "
+                                 f"unit ({describe(TIME)})", source=source)
+            scale[c] = hit[1]
     data = np.empty((5, len(body)))
     for r, (line_no, row) in enumerate(body):
         if len(row) != len(header):
@@ -200,7 +221,7 @@ def load_axle_csv(path, kind: str = "acceleration", highpass: float = 0.3) -> Ax
             if not math.isfinite(val):
                 raise InputError(f"column '{labels[c]}' line {line_no}: NaN or infinite value",
                                  source=source)
-            data[c, r] = val
+            data[c, r] = val * scale[c]
     n = data.shape[1]
     if n < MIN_SAMPLES:
         raise InputError(f"too short: {n} samples, need at least {MIN_SAMPLES}", source=source)

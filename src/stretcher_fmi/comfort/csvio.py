@@ -10,14 +10,14 @@ The shapes a data logger's export takes are recognised:
   ``acc_z (g)`` (the column is then called ``Acc Z``, ``acc_z``);
 - a units row right under the header (``s;g;m/s²``, also bracketed: ``[s];[g]``);
 - decimal commas (``0,981``) with a ``;`` or tab separator (or in quoted cells);
-- a time column in ms, µs or min (from its unit, or a name ending in ``_ms``), converted to s;
+- a time column in ms, µs, min or h (from its unit, or a name ending in ``_ms``), converted to s;
 - accelerations in g, mg, mm/s² or cm/s² converted to m/s², displacements in mm, cm, µm to m
   (`stretcher_fmi.records.units`); a column without a unit is taken as SI (m/s², s).
 
 A shape that cannot be read unambiguously is refused in one line that says which shapes were
 seen: decimal commas with a ``,`` separator (unquoted: the fields split), cells mixing decimal
 commas and points, a units row that disagrees with the header's units, a time unit that is
-not one of s, ms, µs, min.
+not one of s, ms, µs, min, h.
 
 Every problem raises `stretcher_fmi.errors.InputError` with one line naming the file and the
 column or line: unreadable file, empty file, duplicate or empty column names, ragged rows,
@@ -29,7 +29,6 @@ caller reports (`octave.resolved`).
 """
 from __future__ import annotations
 
-import csv
 import math
 import re
 from dataclasses import dataclass, field
@@ -39,6 +38,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..records import units as U
+from ..records.dialect import read_logger_csv
 from .octave import HALF_BAND
 
 TIME_NAMES = ("time", "t", "time_s", "t_s", "time[s]", "time (s)", "seconds", "zeit",
@@ -96,100 +96,9 @@ def _fail(path, message, names=()):
     raise InputError(message, source=str(path), names=names)
 
 
-def _is_number(cell: str) -> bool:
-    return bool(_PLAIN.fullmatch(cell.strip()))
-
-
-_COMMA_NUMBER = re.compile(r"[+-]?\d+,\d*([eE][+-]?\d+)?")
-
-
-def _unit_cell(cell: str) -> str | None:
-    """A units-row cell's unit ('[g]' or 'g' → 'g'), '' for an empty cell, None otherwise."""
-    c = cell.strip()
-    if not c:
-        return ""
-    if len(c) > 2 and c[0] in "[(" and c[-1] in "])":
-        return c[1:-1].strip()
-    return c if U.lookup(c) else None
-
-
 def _read_rows(path: Path):
     """(header names, units per name, data rows [(line, cells)], shapes seen)."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        _fail(path, "is not a UTF-8 text file")
-    except OSError as exc:
-        _fail(path, f"cannot read: {exc.strerror or exc}")
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines())
-             if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        _fail(path, "is empty (no header line)")
-    header_line = lines[0][1]
-    delim = max((",", ";", "\t"), key=header_line.count)
-    if header_line.count(delim) == 0:
-        delim = ","
-    parsed = csv.reader([ln for _, ln in lines], delimiter=delim)
-    raw_header = [h.strip() for h in next(parsed)]
-    rows = [(lineno, row) for (lineno, _), row in zip(lines[1:], parsed)]
-    seen = [] if delim == "," else [{";": "';' separator", "\t": "tab separator"}[delim]]
-    for i, name in enumerate(raw_header):
-        if not name:
-            _fail(path, f"column {i + 1} of the header has no name")
-    header, units = [], {}
-    for h in raw_header:
-        name, unit = U.split_name_unit(h)
-        header.append(name)
-        if unit is not None:
-            units[name] = unit
-    if units:
-        seen.append("units in the header")
-    names = set()
-    for raw, name in zip(raw_header, header):
-        if name in names:
-            _fail(path, f"column name {name!r} appears twice in the header"
-                        + (f" (as {raw!r})" if raw != name else ""))
-        names.add(name)
-    # a units row right under the header: no cell a number, every cell a unit or empty
-    if rows and len(rows[0][1]) == len(header):
-        cells = [c.strip() for c in rows[0][1]]
-        found = [_unit_cell(c) for c in cells]
-        if not any(_is_number(c) or _COMMA_NUMBER.fullmatch(c) for c in cells) and \
-                all(u is not None for u in found) and any(found):
-            seen.append("a units row")
-            for name, u in zip(header, found):
-                if not u:
-                    continue
-                if name in units and U.normalise(units[name]) != U.normalise(u):
-                    _fail(path, f"column {name!r}: the header says {units[name]!r}, the units "
-                                f"row (line {rows[0][0]}) {u!r}")
-                units[name] = u
-            rows = rows[1:]
-    for lineno, row in rows:
-        if len(row) != len(header):
-            hint = ""
-            if delim == "," and any(_COMMA_NUMBER.search(ln) for _, ln in lines[1:3]):
-                hint = (" (decimal commas with a ',' separator split the fields: export with "
-                        "';' as separator, or decimal points)")
-            _fail(path, f"line {lineno} has {len(row)} fields, the header has "
-                        f"{len(header)}{hint}")
-    # decimal commas: accepted when no cell of the file uses a decimal point
-    comma = point = None
-    for lineno, row in rows:
-        for c in row:
-            c = c.strip()
-            if comma is None and _COMMA_NUMBER.fullmatch(c):
-                comma = lineno
-            elif point is None and "." in c and _is_number(c):
-                point = lineno
-        if comma is not None and point is not None:
-            _fail(path, f"mixes decimal commas (line {comma}) and decimal points (line "
-                        f"{point}); seen: {', '.join(seen + ['decimal commas'])}")
-    if comma is not None:
-        seen.append("decimal commas")
-        rows = [(lineno, [c.replace(",", ".") if _COMMA_NUMBER.fullmatch(c.strip()) else c
-                          for c in row]) for lineno, row in rows]
-    return header, units, rows, ", ".join(seen)
+    return read_logger_csv(path)
 
 
 # Largest magnitude an acceleration channel may hold: 1e4 m/s² (about 1000 g) is far beyond

@@ -7,7 +7,7 @@ factor to its SI unit (value_SI = factor × value):
   ``m/sec^2``), ``mm/s²``, ``cm/s²``, ``g`` (also ``g0``, ``gn``, ``G``; standard gravity
   9.80665 m/s², ISO 80000-3 / CGPM 1901), ``mg`` (10⁻³ g);
 - displacement, SI m: ``m``, ``cm``, ``mm``, ``µm`` (also ``um``);
-- time, SI s: ``s`` (also ``sec``), ``ms``, ``µs`` (also ``us``), ``min``.
+- time, SI s: ``s`` (also ``sec``), ``ms``, ``µs`` (also ``us``), ``min``, ``h``.
 
 A header carries its unit at its end in brackets or parentheses (``Acc Z [m/s²]``,
 ``acc_z (g)``, ``Time [ms]``): `split_name_unit`.
@@ -24,7 +24,7 @@ SI = {ACCELERATION: "m/s²", DISPLACEMENT: "m", TIME: "s"}
 _ACC = {"m/s²": 1.0, "mm/s²": 1e-3, "cm/s²": 1e-2, "g": STANDARD_GRAVITY,
         "mg": 1e-3 * STANDARD_GRAVITY}
 _DISP = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "µm": 1e-6}
-_TIME = {"s": 1.0, "ms": 1e-3, "µs": 1e-6, "min": 60.0}
+_TIME = {"s": 1.0, "ms": 1e-3, "µs": 1e-6, "min": 60.0, "h": 3600.0}
 _ALIASES = {"g0": "g", "gn": "g", "sec": "s", "us": "µs", "um": "µm", "μs": "µs", "μm": "µm"}
 _UNIT_AT_END = re.compile(r"^(?P<name>.*?)\s*(?:\[(?P<b>[^\[\]]*)\]|\((?P<p>[^()]*)\))\s*$")
 
