@@ -20,9 +20,12 @@ def register(sub) -> None:
                     "and measured floor/body accelerations (floor_az, mount{i}_az, body_az). "
                     "Repeats the GA with several seeds for a confidence figure, reports the "
                     "model error (relative error of weighted r.m.s.) and an overlay plot.")
-    p.add_argument("csv", type=Path, metavar="CSV", help="measured record")
-    p.add_argument("--kind", choices=["acceleration", "displacement"], default="acceleration",
-                   help="what the axle channels hold (default acceleration, integrated)")
+    p.add_argument("csv", type=Path, metavar="RECORD",
+                   help="measured record: CSV, MDF4, TDMS, MAT (v5, v7.3) or UFF 58 (units "
+                        "converted to SI)")
+    p.add_argument("--kind", choices=["acceleration", "displacement"], default=None,
+                   help="what the axle channels hold (default: as their units say, "
+                        "acceleration without units; acceleration is integrated)")
     p.add_argument("--highpass", type=decimal, default=0.3, metavar="HZ",
                    help="high-pass of the acceleration integration (default 0.3 Hz)")
     p.add_argument("--response", default=None, metavar="LIST",

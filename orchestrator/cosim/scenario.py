@@ -24,7 +24,7 @@ from .system import System, default_system, isolator_variant
 # (SemiActive's switching skyhook binds: +0.22 % at 2 ms, +1.6 % at 4 ms; the linear variants
 # stay within 0.6 % up to 4 ms), every variant stable at twice it, recording at 500 Hz
 DEFAULT_STEP = 2e-3
-ROAD_CHOICES = "gravel, asphalt, flat, bump, pit, A..H or csv:PATH"
+ROAD_CHOICES = "gravel, asphalt, flat, bump, pit, A..H or csv:PATH (CSV, MDF4, TDMS, MAT, UFF)"
 
 
 @dataclass
@@ -95,7 +95,7 @@ def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict
             raise InputError(f"road CSV {path} is a folder, not a file")
         if not path.is_file():
             raise InputError(f"road CSV not found: {path}")
-        params = {"road_type": 3, "csv_path": str(path.resolve())}
+        params = {"road_type": 3, **replay_parameters(path)}
     else:
         try:
             params = road_preset(road)
@@ -105,6 +105,31 @@ def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict
         params["speed_kmh"] = float(speed_kmh)
     params["duration"] = float(duration)
     return params
+
+
+def replay_parameters(path) -> dict:
+    """The Road's csv_path (and csv_kind, where the units say) for a measured record: a CSV
+    as it is, another format (MDF, TDMS, MAT, UFF) converted to one in the cache folder
+    (`stretcher_fmi.records.axle`).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict
+    """
+    from stretcher_fmi.records.axle import needs_conversion, replay_csv
+    from stretcher_fmi.road_csv import KINDS
+    if not needs_conversion(path):
+        return {"csv_path": str(Path(path).resolve())}
+    from .fmu_build import default_cache_dir
+    csv_path, kind = replay_csv(path, default_cache_dir().parent / "records")
+    out = {"csv_path": str(csv_path.resolve())}
+    if kind is not None:
+        out["csv_kind"] = KINDS.index(kind)
+    return out
 
 
 def load_system(scenario: Scenario) -> System:

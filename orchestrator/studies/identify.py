@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from stretcher_fmi.errors import InputError
+from stretcher_fmi.road_csv import KINDS
 
 DEFAULT_VARS = ("Vehicle.k_front=20000:200000", "Vehicle.k_rear=20000:250000",
                 "Vehicle.c_front=500:15000", "Vehicle.c_rear=500:15000")
@@ -53,6 +54,7 @@ class Record:
     t: np.ndarray                 # (n,) s, from 0
     excitation: np.ndarray        # (n, 8): axle z (4) and ż (4), as the Road FMU replays them
     responses: dict               # Vehicle output name -> measured (n,)
+    source: str | None = None     # the measured file, when `path` is its CSV conversion
 
     @property
     def fs(self) -> float:
@@ -64,13 +66,21 @@ def road_params(path: str, kind: str, highpass: float = 0.3) -> dict:
             "csv_kind": 0 if kind == "acceleration" else 1, "csv_highpass": highpass}
 
 
-def read_record(path, kind: str = "acceleration", responses=None, highpass: float = 0.3) -> Record:
-    """Excitation as the Road FMU replays it, and the measured response columns."""
+def read_record(path, kind: str | None = None, responses=None, highpass: float = 0.3) -> Record:
+    """Excitation as the Road FMU replays it, and the measured response columns, from a CSV
+    or any record `stretcher_fmi.records` reads; kind None: as the axle channels' units say
+    (acceleration without units)."""
     from stretcher_fmi.comfort.csvio import read_signal_csv
     from stretcher_fmi.road import Road
+    from ..cosim.scenario import replay_parameters
     path = Path(path)
     if not path.is_file():
         raise InputError(f"identify: file not found: {path}")
+    source = path
+    replay = replay_parameters(path)  # MDF, TDMS, MAT, UFF: converted to CSV in SI units
+    path = Path(replay["csv_path"])
+    if kind is None:
+        kind = KINDS[replay["csv_kind"]] if "csv_kind" in replay else _csv_kind(path)
     road = Road(**road_params(str(path), kind, highpass))  # validates the axle channels
     rec = road.record
     n = rec.z.shape[1]
@@ -104,7 +114,16 @@ def read_record(path, kind: str = "acceleration", responses=None, highpass: floa
     if still:
         raise InputError(f"{path}: response column(s) {', '.join(still)} do not move (all "
                          f"constant): nothing to fit")
-    return Record(str(path), kind, t, exc, found)
+    return Record(str(path), kind, t, exc, found,
+                  str(source) if source != path else None)
+
+
+def _csv_kind(path) -> str:
+    """The kind a CSV's axle units say (displacement for [mm], [m]), else acceleration."""
+    from stretcher_fmi.road_csv import _match_columns, _read_table, axle_kind
+    header, units, _ = _read_table(Path(path), str(path))
+    cols = _match_columns(header, str(path))
+    return axle_kind(units, [header[i] for i in cols[1:]], str(path)) or "acceleration"
 
 
 def _weighting(name: str) -> str:
@@ -264,7 +283,7 @@ def identify(record: Record, variables, seeds=(1, 2, 3), pop: int = 30, gens: in
                     "min": float(vals.min()), "max": float(vals.max()), "per_seed": vals.tolist()}
     mean = {n: table[n]["mean"] for n in names}
     quick = model.simulate(mean)
-    return {"csv": record.path, "kind": record.kind, "duration_s": float(record.t[-1]),
+    return {"csv": record.source or record.path, "kind": record.kind, "duration_s": float(record.t[-1]),
             "channels": list(record.responses), "parameters": table,
             "seeds": list(seeds), "pop": pop, "gens": gens, "runs": runs,
             "quick_model": {"errors": model_errors(record, quick)},
