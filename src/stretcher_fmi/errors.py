@@ -45,7 +45,8 @@ class InputError(StretcherError, ValueError):
 
 
 # optional third-party modules -> the extra of pyproject.toml that installs them
-EXTRAS = {"distributed": "studies", "dask": "studies", "libcosimpy": "test"}
+EXTRAS = {"distributed": "studies", "dask": "studies", "libcosimpy": "test", "asammdf": "daq",
+          "nptdms": "daq", "h5py": "daq", "pyuff": "daq"}
 
 
 class MissingModuleError(InputError):
