@@ -216,7 +216,8 @@ def test_several_groups_with_their_own_rates(tmp_path):
     assert out["deck_az"]["fs_hz"] == pytest.approx(200.0)
     for s in out.values():
         assert s["aw"] == pytest.approx(AW_4HZ, rel=0.01)
-    assert "skipped (not accelerations by name or unit): speed" in proc.stderr
+    assert "skipped (not accelerations by name): speed" in proc.stderr
+    assert "note: not accelerations by their unit: speed" in proc.stderr
 
 
 def test_same_name_in_two_groups_and_a_pattern(tmp_path):

@@ -94,7 +94,7 @@ def _is_acceleration(name: str, unit: str | None) -> str | None:
     return None if parse_channel(name) else ("no axis in its name" if unit else "name")
 
 
-def _accelerations(path, skipped: list):
+def _accelerations(path, skipped: list, by_unit: list | None = None):
     """Column picker for the default: accelerations (by unit, and by a name with an axis,
     `parse_channel`); the others are appended to `skipped`; none at all is an error."""
 
@@ -102,6 +102,8 @@ def _accelerations(path, skipped: list):
         units = units or {}
         keep = [n for n in names if _is_acceleration(n, units.get(n)) is None]
         skipped.extend(n for n in names if n not in keep)
+        if by_unit is not None:
+            by_unit.extend(n for n in names if n not in keep and units.get(n))
         if not keep:
             why = {n: _is_acceleration(n, units.get(n)) for n in names}
             listed = ", ".join(n if why[n] == "name" else f"{n} ({why[n]})" for n in names)
@@ -144,7 +146,7 @@ def load_channels(path, specs, fs=None, time_column=None, f_low=0.5):
     from stretcher_fmi.records import FORMATS, read_record, readers
     from stretcher_fmi.records import units as U
     path = Path(path)
-    skipped, notes = [], []
+    skipped, notes, by_unit = [], [], []
     if FORMATS.get(path.suffix.lower(), "CSV") == "CSV":
         from stretcher_fmi.comfort.csvio import read_signal_csv
         plain = specs and not any(_GLOB & set(n) for n, _ in specs)
@@ -158,7 +160,7 @@ def load_channels(path, specs, fs=None, time_column=None, f_low=0.5):
                 if specs:
                     holder["chosen"] = _chosen(path, specs, names)
                     return list(holder["chosen"])
-                return _accelerations(path, skipped)(names, units)
+                return _accelerations(path, skipped, by_unit)(names, units)
             select.takes_units = True
             table = read_signal_csv(path, None, fs=fs, time_column=time_column, f_low=f_low,
                                     select=select)
@@ -171,7 +173,7 @@ def load_channels(path, specs, fs=None, time_column=None, f_low=0.5):
         if specs:
             chosen = _chosen(path, specs, names)
         else:
-            keep = _accelerations(path, skipped)(names, {n: c.source_unit for n, c in
+            keep = _accelerations(path, skipped, by_unit)(names, {n: c.source_unit for n, c in
                                                         record.channels.items()})
             chosen = dict.fromkeys(keep)
         for n in chosen:
@@ -187,6 +189,8 @@ def load_channels(path, specs, fs=None, time_column=None, f_low=0.5):
             what = f"a {c.quantity}" if c.quantity else f"in {c.source_unit!r}"
             raise InputError(f"channel {n!r} is {what}, not an acceleration (units: "
                              f"{U.describe(U.ACCELERATION)})", source=str(path))
+    if by_unit:
+        notes.append("not accelerations by their unit: " + ", ".join(by_unit))
     return record, chosen, skipped, notes
 
 
@@ -444,8 +448,7 @@ def run(args) -> int:
     for note in result.get("notes", []):
         print(f"note: {note}", file=info)
     if result["skipped"]:
-        print(f"skipped (not accelerations by name or unit): {', '.join(result['skipped'])}",
-              file=info)
+        print(f"skipped (not accelerations by name): {', '.join(result['skipped'])}", file=info)
     if not_drawn:
         print(f"not drawn (all bands below 1e-{DECADES} of the largest): "
               f"{', '.join(not_drawn)}", file=info)
