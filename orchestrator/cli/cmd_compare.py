@@ -20,6 +20,9 @@ def register(sub) -> None:
                    help=f"variants to compare, any case (default all: "
                         f"{', '.join(ISOLATOR_VARIANTS)})")
     add_scenario_arguments(p, isolator=False)
+    road = next(a for a in p._actions if a.dest == "road")
+    road.help += ("; several, comma-separated (--road gravel,asphalt): one table with a "
+                  "column per road, each road's compare.csv and plots prefixed by its name")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="run up to N variants at once (default 1); each runs in its own "
                         "process, so a crashing variant costs only itself")
@@ -159,51 +162,161 @@ def run_variants(scenarios: list, jobs: int = 1, progress=None) -> dict:
     return sweep({variant_label(sc.isolator): sc for sc in scenarios}, jobs, progress)
 
 
-def main(args) -> int:
-    import sys
+def split_roads(text: str) -> list[str]:
+    """The roads of ``--road gravel,asphalt`` (one road: a list of one); an empty or repeated
+    name is refused."""
+    parts = [r.strip() for r in str(text).split(",")]
+    if len(parts) == 1:
+        return parts
+    if not all(parts):
+        raise InputError(f"--road {text!r}: an empty road in the list (give NAME,NAME,...)")
+    seen = set()
+    for r in parts:
+        if r.lower() in seen:
+            raise InputError(f"--road {text!r}: {r!r} is named twice")
+        seen.add(r.lower())
+    return parts
 
-    from tqdm import tqdm
 
+def road_label(road: str) -> str:
+    """A file-name-safe label of a road (csv:PATH → the file's stem)."""
+    import re
+    from pathlib import Path
+    name = Path(road[4:]).stem if road.startswith("csv:") else road
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "road"
+
+
+def _road_report(road, results, params, heave, notes, args, out, prefix=""):
+    """Write one road's compare.json (when `prefix` is empty), compare.csv and plots; return
+    (report, ok, failed, partial)."""
     from . import plots
-    variants = list(dict.fromkeys(isolator_variant(v) for v in args.variants or ISOLATOR_VARIANTS))
-    fmu = isolator_fmu_from_args(args)
-    variants = variants + [fmu] if fmu else variants  # one more candidate
-    if args.jobs < 1:
-        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    scenarios = [scenario_from_args(args, isolator=v) for v in variants]
-    from ..cosim.contract import variant_label
-    from ..cosim.scenario import driven_speed, prepare
-    from ..studies.screen import deck_heave
-    from ..studies.thesis import damped_optimum_note
-    params = {variant_label(sc.isolator): prepare(sc)[1] for sc in scenarios}
-    # a user's FMU has no physics class here to linearise: its heave is unknown (n/a)
-    heave = {v: None if v.lower().endswith(".fmu") else deck_heave(p, v) for v, p in params.items()}
-    notes = [damped_optimum_note(p, heave[v]) for v, p in params.items() if v == "Damped"]
-    out = ResultFolder(args.out, "compare").claim().path
-    bar = tqdm(total=len(variants), desc="compare", unit="variant", file=sys.stderr, leave=False,
-               disable=args.json or not sys.stderr.isatty())
-    try:
-        results = run_variants(scenarios, args.jobs, progress=lambda name: bar.update(1))
-    finally:
-        bar.close()
+    from ..cosim.scenario import driven_speed
     ok = {n: r for n, r in results.items() if not isinstance(r, str)}
     failed = {n: r for n, r in results.items() if isinstance(r, str)}
     partial = any(r.partial for r in ok.values()) or NOT_RUN in failed.values()  # Ctrl-C
-    report = {"scenario": {"road": args.road, "speed_kmh": driven_speed(next(iter(params.values()))),
+    report = {"scenario": {"road": road, "speed_kmh": driven_speed(next(iter(params.values()))),
                            "duration_s": args.duration, "step_s": args.step},
               "variants": {n: dict(r.summary, deck_heave=heave[n]) for n, r in ok.items()},
               "failed": failed, "partial": partial,
               "notes": [HEAVE_NOTE] + [n for n in notes if n]}
-    write_json(out / "compare.json", report)
+    if not prefix:
+        write_json(out / "compare.json", report)
     if ok:
-        plots.compare_plots(ok, out)
+        if prefix:
+            from ..files import write_figure
+            for name, fig in plots.compare_figures(ok).items():
+                write_figure(out / f"{prefix}{name}", fig)
+        else:
+            plots.compare_plots(ok, out)
         first = next(iter(ok.values()))
         import numpy as np
         cols = ["time", "floor_az"] + [f"deck_az_{n}" for n in ok]
         n = min(len(r.data) for r in ok.values())  # interrupted runs may be shorter
         data = np.column_stack([first.data[:n, 0], first.column("Vehicle.floor_az")[:n]]
                                + [r.column("Occupant.deck_az")[:n] for r in ok.values()])
-        write_csv(out / "compare.csv", cols, data)
+        write_csv(out / f"{prefix}compare.csv", cols, data)
+    return report, ok, failed, partial
+
+
+def main(args) -> int:
+    import argparse
+    import sys
+
+    from tqdm import tqdm
+
+    roads = split_roads(args.road)
+    variants = list(dict.fromkeys(isolator_variant(v) for v in args.variants or ISOLATOR_VARIANTS))
+    fmu = isolator_fmu_from_args(args)
+    variants = variants + [fmu] if fmu else variants  # one more candidate
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
+    from ..cosim.contract import variant_label
+    from ..cosim.scenario import prepare
+    from ..studies.screen import deck_heave
+    from ..studies.thesis import damped_optimum_note
+    scenarios, params = {}, {}
+    for road in roads:  # every road checked before any work
+        road_args = argparse.Namespace(**{**vars(args), "road": road})
+        scenarios[road] = [scenario_from_args(road_args, isolator=v) for v in variants]
+        params[road] = {variant_label(sc.isolator): prepare(sc)[1] for sc in scenarios[road]}
+    labels = [road_label(r) for r in roads]
+    if len(set(labels)) != len(labels):
+        raise InputError(f"--road {args.road!r}: two roads share the label "
+                         f"{next(x for x in labels if labels.count(x) > 1)!r} in file names")
+    first = params[roads[0]]
+    # a user's FMU has no physics class here to linearise: its heave is unknown (n/a)
+    heave = {v: None if v.lower().endswith(".fmu") else deck_heave(p, v) for v, p in first.items()}
+    notes = [damped_optimum_note(p, heave[v]) for v, p in first.items() if v == "Damped"]
+    out = ResultFolder(args.out, "compare").claim().path
+    cases = {(road, variant_label(sc.isolator)): sc for road in roads for sc in scenarios[road]}
+    keys = {f"{v} on {r}" if len(roads) > 1 else v: (r, v) for r, v in cases}
+    bar = tqdm(total=len(cases), desc="compare", unit="run", file=sys.stderr, leave=False,
+               disable=args.json or not sys.stderr.isatty())
+    try:
+        flat = sweep({k: cases[rv] for k, rv in keys.items()}, args.jobs,
+                     progress=lambda name: bar.update(1))
+    finally:
+        bar.close()
+    per_road = {r: {} for r in roads}
+    for k, res in flat.items():
+        r, v = keys[k]
+        per_road[r][v] = res
+    if len(roads) == 1:
+        return _print_one(args, *_road_report(roads[0], per_road[roads[0]], first, heave, notes,
+                                              args, out), heave, out)
+    reports, oks, partial, any_failed = {}, {}, False, False
+    for road, label in zip(roads, labels):
+        rep, ok, failed, part = _road_report(road, per_road[road], params[road], heave, notes,
+                                             args, out, prefix=f"{label}_")
+        reports[road], oks[road] = rep, ok
+        partial, any_failed = partial or part, any_failed or bool(failed)
+    report = {"roads": roads, "files": {r: f"{lab}_compare.csv" for r, lab in zip(roads, labels)},
+              "per_road": reports, "partial": partial,
+              "notes": [HEAVE_NOTE] + [n for n in notes if n]}
+    write_json(out / "compare.json", report)
+    if args.json:
+        print(to_json(report))
+    else:
+        _print_roads(roads, reports, oks, heave, report["notes"])
+        print(f"results in {out}/")
+    from ..cosim.faults import interrupt_exit_code
+    return interrupt_exit_code() if partial else 1 if any_failed else 0
+
+
+def _print_roads(roads, reports, oks, heave, notes) -> None:
+    """One table, a row per variant and, per road, floor and deck a_w,z and η."""
+    variants = list(dict.fromkeys(v for r in roads for v in list(oks[r]) + list(reports[r]["failed"])))
+    head = ["variant", "static mm", "f_n Hz", "zeta"]
+    for r in roads:
+        head += [f"{r}: floor aw_z", f"{r}: deck aw_z", f"{r}: efficiency %"]
+    head += ["stroke mm (max)", "contacts (sum)"]
+    rows = []
+    for v in variants:
+        runs = [oks[r].get(v) for r in roads]
+        done = [x for x in runs if x is not None]
+        s0 = done[0].summary if done else {}
+        row = [v, s0.get("static_deflection_mm", "n/a"),
+               (heave.get(v) or {}).get("natural_frequency_hz", "n/a"),
+               (heave.get(v) or {}).get("damping_ratio", "n/a")]
+        for x in runs:
+            row += ([x.summary["floor"]["aw_z"], x.summary["deck"]["aw_z"],
+                     x.summary["isolation_efficiency_pct"]] if x is not None else
+                    ["FAILED", "-", "-"])
+        row += [max((x.summary["max_stroke_mm"] for x in done), default="n/a"),
+                sum(x.summary["limiter_contacts"] for x in done) if done else "n/a"]
+        rows.append(row)
+    speeds = ", ".join(f"{r} at {reports[r]['scenario']['speed_kmh']:g} km/h"
+                       if reports[r]["scenario"]["speed_kmh"] is not None else r for r in roads)
+    print(f"{len(roads)} roads ({speeds}); aw_z in m/s² (Wk)")
+    print(table(rows, head))
+    for note in notes:
+        print(f"note: {note}")
+    for r in roads:
+        for n, err in reports[r]["failed"].items():
+            print(f"{n} on {r}: FAILED: {err}")
+
+
+def _print_one(args, report, ok, failed, partial, heave, out) -> int:
     if args.json:
         print(to_json(report))
     else:

@@ -42,6 +42,29 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"stretcher-fmi: error: {message}\n")
 
 
+class _Once(argparse._StoreAction):
+    """A single-valued option given twice is refused, never silently the last."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault("_given_once", {})
+        if self.dest in given:
+            several = ("; several roads in one comparison: --road gravel,asphalt"
+                       if self.dest == "road" and parser.prog.endswith(" compare") else "")
+            parser.error(f"{option_string} given twice ({given[self.dest]}, then {values}): "
+                         f"give it once{several}")
+        given[self.dest] = values
+        super().__call__(parser, namespace, values, option_string)
+
+
+def _refuse_repeats(parser: argparse.ArgumentParser) -> None:
+    for action in parser._actions:
+        if type(action) is argparse._StoreAction and action.option_strings:
+            action.__class__ = _Once
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _refuse_repeats(child)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="stretcher-fmi",
@@ -57,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.register(sub)
+    _refuse_repeats(parser)
     return parser
 
 
@@ -67,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     # that starts with '--', so it is never an option's value)
     debug = "--debug" in argv
     args = parser.parse_args([a for a in argv if a != "--debug"])
+    vars(args).pop("_given_once", None)
     args.debug = debug
     if not getattr(args, "func", None):
         parser.print_help()
