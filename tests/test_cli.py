@@ -79,7 +79,8 @@ def test_compare_two_variants_in_parallel(tmp_path, fmu_paths):
     for name in ("compare.json", "efficiency.png", "psd_overlay.png", "deflection_vs_efficiency.png", "compare.csv"):
         assert (out / name).exists()
     header = (out / "compare.csv").read_text().splitlines()[0].split(",")
-    assert header == ["time", "floor_az", "deck_az_WireRope", "deck_az_Damped"]
+    assert header == ["time", "Vehicle.floor_az:WireRope", "Occupant.deck_az:WireRope",
+                      "Vehicle.floor_az:Damped", "Occupant.deck_az:Damped"]
 
 
 BAD = [

@@ -45,12 +45,14 @@ def test_compare_on_two_roads_gives_one_table_and_each_roads_files(tmp_path, fmu
     rows = [ln for ln in p.stdout.splitlines() if ln.startswith(("WireRope", "Damped"))]
     assert len(rows) == 2
     rep = json.loads((out / "compare.json").read_text())
-    assert rep["roads"] == ["gravel", "asphalt"]
+    assert rep["roads"] == ["gravel", "asphalt"] and rep["schema_version"] == 1
     for road, speed in (("gravel", 40.0), ("asphalt", 60.0)):
         r = rep["per_road"][road]
         assert r["scenario"]["road"] == road and r["scenario"]["speed_kmh"] == speed
         assert set(r["variants"]) == {"WireRope", "Damped"}
-        assert (out / f"{road}_compare.csv").is_file()
+        header = (out / f"{road}_compare.csv").read_text().splitlines()[0]
+        assert header == ("time,Vehicle.floor_az:WireRope,Occupant.deck_az:WireRope,"
+                          "Vehicle.floor_az:Damped,Occupant.deck_az:Damped")
         assert (out / f"{road}_efficiency.png").read_bytes()[:4] == b"\x89PNG"
     # each road is the same run as a single-road comparison of it
     single = tmp_path / "one"
@@ -59,3 +61,17 @@ def test_compare_on_two_roads_gives_one_table_and_each_roads_files(tmp_path, fmu
     one = json.loads((single / "compare.json").read_text())
     assert one["variants"]["WireRope"]["deck"]["aw_z"] == pytest.approx(
         rep["per_road"]["asphalt"]["variants"]["WireRope"]["deck"]["aw_z"], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_summary_json_files_carry_a_schema_version(tmp_path, fmu_paths):
+    from orchestrator.schema import SCHEMA_VERSION
+    runs = {"summary.json": ["run", "--duration", "1", "--no-plots"],
+            "shock.json": ["shock", "--isolator", "Damped", "--duration", "1", "--no-plots"],
+            "compare.json": ["compare", "WireRope", "--duration", "1"]}
+    for name, argv in runs.items():
+        out = tmp_path / name.split(".")[0]
+        p = run_cli(*argv, "--out", str(out), "--json")
+        assert p.returncode == 0, p.stderr
+        for rep in (json.loads((out / name).read_text()), json.loads(p.stdout)):
+            assert next(iter(rep)) == "schema_version" and rep["schema_version"] == SCHEMA_VERSION

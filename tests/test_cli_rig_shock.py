@@ -129,7 +129,7 @@ def test_shock_table_json_and_plot(tmp_path, fmu_paths):
         assert f["peak_relative_displacement_mm"] > 0
     assert (out / "shock_time_histories.png").stat().st_size > 0
     header = (out / "shock.csv").read_text().splitlines()[0].split(",")
-    assert header[:3] == ["time", "floor_az:Damped", "deck_az:Damped"]
+    assert header[:3] == ["time", "Vehicle.floor_az:Damped", "Occupant.deck_az:Damped"]
 
 
 def test_shock_without_floor_acceleration_has_no_efficiency(tmp_path, fmu_paths):

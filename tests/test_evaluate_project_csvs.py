@@ -84,10 +84,10 @@ def test_evaluate_reads_compare_csv(tmp_path, fmu_paths):
     assert p.returncode == 0, p.stderr
     res = json.loads(p.stdout)
     rep = json.loads((out / "compare.json").read_text())["variants"]
-    assert res["floor_az"]["aw"] == pytest.approx(rep["Damped"]["floor"]["aw_z"], rel=1e-3)
-    for v in ("Damped", "WireRope"):
-        assert res[f"deck_az_{v}"]["weighting"] == "Wk"
-        assert res[f"deck_az_{v}"]["aw"] == pytest.approx(rep[v]["deck"]["aw_z"], rel=1e-3)
+    for v in ("Damped", "WireRope"):  # each variant's own floor beside its deck
+        for port, loc in (("Vehicle.floor_az", "floor"), ("Occupant.deck_az", "deck")):
+            assert res[f"{port}:{v}"]["weighting"] == "Wk"
+            assert res[f"{port}:{v}"]["aw"] == pytest.approx(rep[v][loc]["aw_z"], rel=1e-3)
 
 
 def test_evaluate_reads_shock_csv(tmp_path, fmu_paths):
@@ -98,8 +98,8 @@ def test_evaluate_reads_shock_csv(tmp_path, fmu_paths):
     p = run_cli("evaluate", str(path), "--json")
     assert p.returncode == 0, p.stderr
     res = json.loads(p.stdout)
-    assert {n: s["weighting"] for n, s in res.items()} == {"floor_az:Damped": "Wk",
-                                                          "deck_az:Damped": "Wk"}
+    assert {n: s["weighting"] for n, s in res.items()} == {"Vehicle.floor_az:Damped": "Wk",
+                                                          "Occupant.deck_az:Damped": "Wk"}
     assert "skipped (not accelerations by name): relative_displacement_mm:Damped" in p.stderr
     assert any(ln.startswith("warning:") and "unresolved" in ln for ln in p.stderr.splitlines())
     assert (out / "shock_third_octave.png").exists()
@@ -109,7 +109,7 @@ def test_evaluate_reads_shock_csv(tmp_path, fmu_paths):
     plain.write_text("\n".join(",".join([r[0], r[2]]) for r in [["time", "", "deck_az"]]
                                + rows[1:]) + "\n")
     q = run_cli("evaluate", str(plain), "--json", "--no-plot")
-    assert json.loads(q.stdout)["deck_az"]["aw"] == res["deck_az:Damped"]["aw"]
+    assert json.loads(q.stdout)["deck_az"]["aw"] == res["Occupant.deck_az:Damped"]["aw"]
 
 
 def test_evaluate_names_a_rig_table_for_what_it_is(tmp_path, fmu_paths):

@@ -5,6 +5,7 @@ from stretcher_fmi.errors import InputError, StretcherError
 
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_csv, write_json
+from ..schema import SCHEMA_VERSION
 from .common import (add_output_arguments, add_scenario_arguments, error_line,
                      isolator_fmu_from_args, scenario_from_args)
 from .output import table
@@ -31,6 +32,7 @@ def register(sub) -> None:
 
 
 NOT_RUN = "not run: interrupted before it started"
+COMPARE_PORTS = ("Vehicle.floor_az", "Occupant.deck_az")  # compare.csv: per variant
 HEAVE_NOTE = ("f_n, zeta: deck heave with deck + patient as one mass on the mounts' vertical "
               "tangent stiffness and damping at rest, floor held (zeta > 1: no oscillation)")
 
@@ -194,7 +196,8 @@ def _road_report(road, results, params, heave, notes, args, out, prefix=""):
     ok = {n: r for n, r in results.items() if not isinstance(r, str)}
     failed = {n: r for n, r in results.items() if isinstance(r, str)}
     partial = any(r.partial for r in ok.values()) or NOT_RUN in failed.values()  # Ctrl-C
-    report = {"scenario": {"road": road, "speed_kmh": driven_speed(next(iter(params.values()))),
+    report = {"schema_version": SCHEMA_VERSION,
+              "scenario": {"road": road, "speed_kmh": driven_speed(next(iter(params.values()))),
                            "duration_s": args.duration, "step_s": args.step},
               "variants": {n: dict(r.summary, deck_heave=heave[n]) for n, r in ok.items()},
               "failed": failed, "partial": partial,
@@ -210,10 +213,12 @@ def _road_report(road, results, params, heave, notes, args, out, prefix=""):
             plots.compare_plots(ok, out)
         first = next(iter(ok.values()))
         import numpy as np
-        cols = ["time", "floor_az"] + [f"deck_az_{n}" for n in ok]
+        # each variant's own floor beside its deck (the floor feels the support's reaction);
+        # columns INSTANCE.PORT:VARIANT, as in shock.csv (results.csv: INSTANCE.PORT)
+        cols = ["time"] + [f"{port}:{v}" for v in ok for port in COMPARE_PORTS]
         n = min(len(r.data) for r in ok.values())  # interrupted runs may be shorter
-        data = np.column_stack([first.data[:n, 0], first.column("Vehicle.floor_az")[:n]]
-                               + [r.column("Occupant.deck_az")[:n] for r in ok.values()])
+        data = np.column_stack([first.data[:n, 0]] + [r.column(port)[:n] for r in ok.values()
+                                                      for port in COMPARE_PORTS])
         write_csv(out / f"{prefix}compare.csv", cols, data)
     return report, ok, failed, partial
 
@@ -270,7 +275,10 @@ def main(args) -> int:
                                              args, out, prefix=f"{label}_")
         reports[road], oks[road] = rep, ok
         partial, any_failed = partial or part, any_failed or bool(failed)
-    report = {"roads": roads, "files": {r: f"{lab}_compare.csv" for r, lab in zip(roads, labels)},
+    for rep in reports.values():
+        rep.pop("schema_version", None)  # the file's own, below
+    report = {"schema_version": SCHEMA_VERSION, "roads": roads,
+              "files": {r: f"{lab}_compare.csv" for r, lab in zip(roads, labels)},
               "per_road": reports, "partial": partial,
               "notes": [HEAVE_NOTE] + [n for n in notes if n]}
     write_json(out / "compare.json", report)

@@ -8,6 +8,7 @@ from stretcher_fmi.errors import InputError
 
 from ..cosim.system import isolator_variant
 from ..files import ResultFolder, to_json, write_figure, write_json
+from ..schema import versioned
 from .common import add_output_arguments, add_set_argument, decimal, parse_overrides
 from .output import table
 
@@ -86,6 +87,7 @@ def main(args) -> int:
         chk = fmu_check(record, values, args.isolator, highpass=args.highpass)
         fmu_sig = chk.pop("_signals")
         rep["fmu_chain"] = chk
+    rep = versioned(rep)
     write_json(out / "identify.json", rep)
     fig = overlay_plot(record, quick, fmu_sig, out / "identify.png")
     if args.json:

@@ -9,6 +9,7 @@ from stretcher_fmi.errors import InputError
 from ..cosim.scenario import DEFAULT_STEP
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_figure, write_json
+from ..schema import versioned
 from .common import (
     add_jobs_arguments,
     add_output_arguments,
@@ -162,6 +163,7 @@ def main(args) -> int:
         rep = optimize(config, executor, checkpoint=checkpoint, resume=args.resume,
                        progress=not args.json)
     rep["checkpoint"] = str(checkpoint)
+    rep = versioned(rep)
     write_json(out / "optimize.json", rep)
     figures = write_plots(rep, out)
     if args.json:

@@ -14,6 +14,7 @@ import numpy as np
 from stretcher_fmi.errors import InputError
 
 from ..files import ResultFolder, to_json, write_json
+from ..schema import versioned
 from .common import (
     decimal,
     add_jobs_arguments,
@@ -122,6 +123,7 @@ def main(args) -> int:
                       "freqs": [spec.f1, spec.f2, spec.n], "psd": spec.psd,
                       "record_s": spec.record if spec.input == "random" else None,
                       "step_s": spec.step, "overrides": spec.overrides}
+    report = versioned(report)
     write_json(out / "rig.json", report)
     write_transmissibility_csv(out / "transmissibility.csv", report)
     if report["curves"] and not args.no_plots:

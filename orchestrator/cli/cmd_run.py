@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 from ..files import ResultFolder, to_json, write_csv, write_json
+from ..schema import versioned
 from .common import (
     Progress,
     add_output_arguments,
@@ -88,7 +89,7 @@ def main(args) -> int:
         finally:
             bar.close()
         plots_due = not args.no_plots and len(result.data) > 32
-        summary = dict(result.summary)
+        summary = versioned(dict(result.summary))
         # a signal while the results are written waits until they are complete
         with deferred_interrupt() as stop:
             write_csv(folder.file("results.csv"), result.columns, result.data)

@@ -14,6 +14,7 @@ from stretcher_fmi.errors import InputError
 
 from ..cosim.system import ISOLATOR_VARIANTS
 from ..files import ResultFolder, to_json, write_csv, write_json
+from ..schema import versioned
 from .common import (
     decimal,
     add_jobs_arguments,
@@ -99,6 +100,7 @@ def main(args) -> int:
                            "overrides": spec.overrides},
               "thesis": THESIS,
               "variants": {n: r["figures"] for n, r in ok.items()}, "failed": failed}
+    report = versioned(report)
     write_json(out / "shock.json", report)
     if ok:
         write_series(out / "shock.csv", ok)
@@ -118,7 +120,9 @@ def write_series(path: Path, ok: dict) -> Path:
         s = r["series"]
         if len(s["time"]) != len(first["time"]):
             continue
-        cols += [f"floor_az:{n}", f"deck_az:{n}", f"relative_displacement_mm:{n}"]
+        # INSTANCE.PORT:VARIANT as in compare.csv (results.csv: INSTANCE.PORT); a derived
+        # quantity has no instance
+        cols += [f"Vehicle.floor_az:{n}", f"Occupant.deck_az:{n}", f"relative_displacement_mm:{n}"]
         data += [s["floor_az"], s["deck_az"], 1e3 * s["relative_displacement"]]
     return write_csv(path, cols, np.column_stack(data))
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import write_json
+from ..schema import versioned
 from .design_study import LIMIT_MM, ROADS, TARGETS, _eta
 
 CLASS_ORDER = ("passive", "adjustable passive", "semi-active", "active")
@@ -305,5 +306,5 @@ def write_report(study: dict, out: Path) -> dict:
         figs["bump"] = df.bump_figure(details, labels, out / "bump.png")
     md = markdown(study, ver, figs)
     (out / "report.md").write_text(md)
-    write_json(out / "study.json", {**study, "verdicts": ver})
+    write_json(out / "study.json", versioned({**study, "verdicts": ver}))
     return {"report": out / "report.md", "figures": figs, "verdicts": ver}

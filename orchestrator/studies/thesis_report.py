@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 from ..files import write_figure, write_json
+from ..schema import versioned
 from .thesis import (
     LIMIT_MM,
     ROADS,
@@ -84,7 +85,7 @@ def write_report(study: dict, out: Path) -> dict:
                     for n, r in study["runs"].items()}
     slim["archives"] = {n: r["evaluations"] for n, r in study["runs"].items()}
     slim["checks"] = checks
-    write_json(out / "study.json", slim)
+    write_json(out / "study.json", versioned(slim))
     return {"report": out / "report.md", "figures": figs, "checks": checks}
 
 
