@@ -261,8 +261,8 @@ def read_record(path, *, fs: float | None = None, time_column: str | None = None
         raise InputError("file not found", source=str(path))
     fmt = FORMATS.get(path.suffix.lower(), "CSV")
     if fmt != "CSV" and (fs is not None or time_column is not None):
-        raise InputError(f"a {fmt} file carries its own time base: --fs and --time-column are "
-                         "for CSV files", source=str(path))
+        raise InputError(f"{fmt} files carry their own time base: fs and time_column are "
+                         "for CSV files", source=str(path), names=("fs", "time_column"))
     from . import readers
     return {"MDF": readers.read_mdf, "TDMS": readers.read_tdms, "MAT": readers.read_mat,
             "UFF": readers.read_uff}.get(fmt, lambda p: readers.read_csv(
