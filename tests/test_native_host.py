@@ -3,8 +3,9 @@
 - a C host (orchestrator/cosim/native_host.c, compiled here with the machine's C compiler)
   in a clean environment (PATH=/usr/bin:/bin, no LD_PRELOAD / PYTHONHOME / PYTHONPATH) loads
   every FMU with each legal file-URI form, steps, terminates, frees and exits normally, 40
-  processes in a row; nothing is written into resources/; bad URIs and a Python that cannot
-  start come back as a NULL instance with a message, never a crash;
+  processes in a row; nothing is written into resources/; bad URIs come back as a NULL
+  instance with a message, never a crash (a Python that is missing, unsuitable or cannot
+  start, and other machines' Pythons: tests/test_native_portable.py);
 - ecos (ecospy's C++ engine) runs the exported .ssp as its native command-line tool in a
   clean environment (in-process within 0.5 % of our Jacobi: tests/test_system_runs.py);
 - `stretcher-fmi build --check-host`;
@@ -101,19 +102,6 @@ def test_a_bad_resource_location_is_refused_with_a_message(fmu_paths, host, tmp_
 
 
 @pytest.mark.slow
-def test_a_python_that_cannot_start_is_a_message_not_the_end_of_the_host(fmu_paths, host, tmp_path):
-    # Py_Initialize would exit the host process; the loader reports and returns NULL
-    d = _unzip(fmu_paths["Occupant"], tmp_path / "occ")
-    md = ET.parse(d / "modelDescription.xml").getroot()
-    cmd = [str(host), str(d / "binaries/linux64/Occupant.so"), md.get("guid"),
-           (d / "resources").as_uri(), "1", "0.001"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60,
-                          env=dict(clean_env(), PYTHONHOME="/nonexistent"))
-    assert proc.returncode == 5, proc.stderr
-    assert "did not start" in proc.stderr and "/nonexistent" in proc.stderr
-
-
-@pytest.mark.slow
 def test_check_host_says_yes_here_and_why_not_for_a_python_only_fmu(fmu_paths, tmp_path):
     from orchestrator.cosim.native_loader import PYTHONFMU_LIB, check_host
     r = run_cli("build", "--check-host")
@@ -142,7 +130,7 @@ def test_check_host_says_yes_here_and_why_not_for_a_python_only_fmu(fmu_paths, t
 
 @pytest.mark.slow
 def test_ecos_command_line_tool_runs_the_ssp_in_a_clean_environment(tmp_path, fmu_paths):
-    from orchestrator.cli.cmd_export import export
+    from orchestrator.cosim.ssp_export import export
     from orchestrator.cosim.interop import load_ecospy
     from orchestrator.cosim.scenario import Scenario
     ecospy = load_ecospy()  # test extra (with tbb): a missing one fails, never skips
@@ -191,18 +179,18 @@ def test_each_fmu_alone_with_its_default_inputs_is_at_rest(fmu_paths):
     assert starts["force1_z"] == pytest.approx(STATIC_LOAD) and starts["force1_x"] == 0.0
     starts = {v.name: float(v.start) for v in read_model_description(str(fmu_paths["Vehicle"])).modelVariables
               if v.causality == "input"}
-    assert starts["mount3_fz"] == pytest.approx(-STATIC_LOAD) and starts["wheel_fl_z"] == 0.0
+    assert starts["deck_force3_z"] == pytest.approx(STATIC_LOAD) and starts["wheel_fl_z"] == 0.0
 
 
 @pytest.mark.slow
 def test_a_master_that_sets_inputs_only_from_the_first_step(fmu_paths):
     from fmu_host import Host
-    forces = [f"mount{i}_f{a}" for i in range(1, 5) for a in "xyz"]
+    forces = [f"deck_force{i}_{a}" for i in range(1, 5) for a in "xyz"]
 
     def first_step(fz):
         h = Host(fmu_paths["Vehicle"], f"vehicle_{fz}")
         h.initialize()  # no input set in initialisation mode
-        h.set_real(forces, [fz if f.endswith("fz") else 0.0 for f in forces])
+        h.set_real(forces, [fz if f.endswith("_z") else 0.0 for f in forces])
         h.do_step(0.0, 1e-3)
         az = h.get_real(["body_az"])[0]
         warnings = [m for s, m in h.messages if s == 1]  # fmi2Warning
@@ -210,16 +198,16 @@ def test_a_master_that_sets_inputs_only_from_the_first_step(fmu_paths):
         return az, warnings
 
     # the default stretcher's weight, as the chain delivers it: no step load, no warning
-    az, warnings = first_step(-STATIC_LOAD)
+    az, warnings = first_step(STATIC_LOAD)
     assert abs(az) < 1e-9 and warnings == []
     # 350 N per mount instead: the difference is a step load on the body, and the FMU says
     # what the master must do. At the end of the step the body sees the inputs extrapolated
     # from the start values (input_extrapolation = 1): u + (u - u_start), so 2·ΣΔF / m_sprung
-    az, warnings = first_step(-350.0)
+    az, warnings = first_step(350.0)
     assert az == pytest.approx(2 * 4 * (STATIC_LOAD - 350.0) / 2700.0, rel=0.02)
     assert len(warnings) == 1
     assert "no input was set in initialisation mode" in warnings[0]
-    assert "mount1_fz -282.038 -> -350 N" in warnings[0] and "4 input(s) differ" in warnings[0]
+    assert "deck_force1_z 282.038 -> 350 N" in warnings[0] and "4 input(s) differ" in warnings[0]
     assert "before fmi2ExitInitializationMode" in warnings[0]
 
 

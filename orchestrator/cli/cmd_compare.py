@@ -167,6 +167,8 @@ def run_variants(scenarios: list, jobs: int = 1, progress=None) -> dict:
 def split_roads(text: str) -> list[str]:
     """The roads of ``--road gravel,asphalt`` (one road: a list of one); an empty or repeated
     name is refused."""
+    if text is None:  # a --system's stored road
+        return [None]
     parts = [r.strip() for r in str(text).split(",")]
     if len(parts) == 1:
         return parts
@@ -188,17 +190,19 @@ def road_label(road: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "road"
 
 
-def _road_report(road, results, params, heave, notes, args, out, prefix=""):
+def _road_report(scenarios, results, params, heave, notes, out, prefix=""):
     """Write one road's compare.json (when `prefix` is empty), compare.csv and plots; return
     (report, ok, failed, partial)."""
     from . import plots
-    from ..cosim.scenario import driven_speed
+    from ..cosim.scenario import driven_speed, road_name
     ok = {n: r for n, r in results.items() if not isinstance(r, str)}
     failed = {n: r for n, r in results.items() if isinstance(r, str)}
     partial = any(r.partial for r in ok.values()) or NOT_RUN in failed.values()  # Ctrl-C
+    first_sc = scenarios[0]  # resolved by prepare (a --system's stored values filled in)
     report = {"schema_version": SCHEMA_VERSION,
-              "scenario": {"road": road, "speed_kmh": driven_speed(next(iter(params.values()))),
-                           "duration_s": args.duration, "step_s": args.step},
+              "scenario": {"road": road_name(first_sc),
+                           "speed_kmh": driven_speed(next(iter(params.values()))),
+                           "duration_s": first_sc.duration, "step_s": first_sc.step},
               "variants": {n: dict(r.summary, deck_heave=heave[n]) for n, r in ok.items()},
               "failed": failed, "partial": partial,
               "notes": [HEAVE_NOTE] + [n for n in notes if n]}
@@ -267,12 +271,12 @@ def main(args) -> int:
         r, v = keys[k]
         per_road[r][v] = res
     if len(roads) == 1:
-        return _print_one(args, *_road_report(roads[0], per_road[roads[0]], first, heave, notes,
-                                              args, out), heave, out)
+        return _print_one(args, *_road_report(scenarios[roads[0]], per_road[roads[0]], first,
+                                              heave, notes, out), heave, out)
     reports, oks, partial, any_failed = {}, {}, False, False
     for road, label in zip(roads, labels):
-        rep, ok, failed, part = _road_report(road, per_road[road], params[road], heave, notes,
-                                             args, out, prefix=f"{label}_")
+        rep, ok, failed, part = _road_report(scenarios[road], per_road[road], params[road], heave,
+                                             notes, out, prefix=f"{label}_")
         reports[road], oks[road] = rep, ok
         partial, any_failed = partial or part, any_failed or bool(failed)
     for rep in reports.values():
