@@ -186,6 +186,8 @@ def road_label(road: str) -> str:
     """A file-name-safe label of a road (csv:PATH → the file's stem)."""
     import re
     from pathlib import Path
+    if road is None:  # a --system's stored road
+        return "road"
     name = Path(road[4:]).stem if road.startswith("csv:") else road
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "road"
 
