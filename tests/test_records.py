@@ -368,6 +368,9 @@ def test_replay_of_an_mdf_record_equals_the_same_record_as_csv(tmp_path, fmu_pat
                                str(tmp_path / out)], cwd=ROOT, capture_output=True, text=True,
                               timeout=600, env=dict(os.environ, MPLBACKEND="Agg"))
         assert proc.returncode == 0, proc.stderr
+        if road is mdf:
+            assert ("note: converted from axle.mf4 (MDF): axle channels Axle/fl, Axle/fr, "
+                    "Axle/rl, Axle/rr in g, converted to m/s²") in proc.stderr
         summaries.append(json.loads(proc.stdout))
     for loc in ("floor", "deck"):
         assert summaries[0][loc]["aw_z"] == pytest.approx(summaries[1][loc]["aw_z"], rel=1e-6)
@@ -385,3 +388,14 @@ def test_identify_reads_an_mdf_record_with_its_responses(tmp_path):
     assert list(rec.responses) == ["floor_az"]
     assert rec.responses["floor_az"] == pytest.approx(floor, abs=1e-9)
     assert rec.fs == pytest.approx(100.0)
+    assert rec.units_note == ("converted from meas.mf4 (MDF): axle channels acc_fl, acc_fr, "
+                              "acc_rl, acc_rr in mm/s², converted to m/s²")
+
+
+def test_the_replay_names_the_units_of_a_logger_csv(tmp_path):
+    from stretcher_fmi.records.axle import replay_note
+    p = tmp_path / "axle.csv"
+    p.write_text("time [ms];fl [g];fr [g];rl [g];rr [g]\n0,0;0,1;0,1;0,1;0,1\n4,0;0,2;0,2;0,2;0,2\n")
+    assert replay_note(p) == "axle.csv: axle channels fl [g], fr [g], rl [g], rr [g], converted to SI"
+    p.write_text("time,fl,fr,rl,rr\n0,0,0,0,0\n")
+    assert replay_note(p) is None

@@ -107,6 +107,8 @@ def print_report(rep: dict) -> None:
     for name, v in rep["parameters"].items():
         cv = v["std"] / v["mean"] * 100.0 if v["mean"] else math.nan
         rows.append([name, v["mean"], v["std"], cv, v["min"], v["max"]])
+    if rep.get("units"):
+        print(f"units: {rep['units']}")
     print(table(rows, ["parameter", "mean", "std over seeds", "CV %", "min", "max"]))
     rows = []
     fmu = rep.get("fmu_chain", {}).get("errors", {})

@@ -126,12 +126,14 @@ def replay_parameters(path) -> dict:
     -------
     dict
     """
-    from stretcher_fmi.records.axle import needs_conversion, replay_csv
+    from stretcher_fmi.records.axle import needs_conversion, replay_csv, replay_note
     from stretcher_fmi.road_csv import KINDS
     if not needs_conversion(path):
+        _notes_once([n for n in [replay_note(path)] if n])
         return {"csv_path": str(Path(path).resolve())}
     from .fmu_build import default_cache_dir
     csv_path, kind = replay_csv(path, default_cache_dir().parent / "records")
+    _notes_once([n for n in [replay_note(csv_path)] if n])
     out = {"csv_path": str(csv_path.resolve())}
     if kind is not None:
         out["csv_kind"] = KINDS.index(kind)

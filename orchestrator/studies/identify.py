@@ -55,6 +55,7 @@ class Record:
     excitation: np.ndarray        # (n, 8): axle z (4) and ż (4), as the Road FMU replays them
     responses: dict               # Vehicle output name -> measured (n,)
     source: str | None = None     # the measured file, when `path` is its CSV conversion
+    units_note: str | None = None  # the unit conversion of the axle channels, if any
 
     @property
     def fs(self) -> float:
@@ -114,8 +115,9 @@ def read_record(path, kind: str | None = None, responses=None, highpass: float =
     if still:
         raise InputError(f"{path}: response column(s) {', '.join(still)} do not move (all "
                          f"constant): nothing to fit")
+    from stretcher_fmi.records.axle import replay_note
     return Record(str(path), kind, t, exc, found,
-                  str(source) if source != path else None)
+                  str(source) if source != path else None, replay_note(path))
 
 
 def _csv_kind(path) -> str:
@@ -283,7 +285,8 @@ def identify(record: Record, variables, seeds=(1, 2, 3), pop: int = 30, gens: in
                     "min": float(vals.min()), "max": float(vals.max()), "per_seed": vals.tolist()}
     mean = {n: table[n]["mean"] for n in names}
     quick = model.simulate(mean)
-    return {"csv": record.source or record.path, "kind": record.kind, "duration_s": float(record.t[-1]),
+    return {"csv": record.source or record.path, "units": record.units_note, "kind": record.kind,
+            "duration_s": float(record.t[-1]),
             "channels": list(record.responses), "parameters": table,
             "seeds": list(seeds), "pop": pop, "gens": gens, "runs": runs,
             "quick_model": {"errors": model_errors(record, quick)},

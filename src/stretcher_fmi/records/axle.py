@@ -20,7 +20,7 @@ from ..errors import InputError
 from . import FORMATS, read_record
 from . import units as U
 
-CONVERTER_VERSION = "1"
+CONVERTER_VERSION = "2"
 
 
 def needs_conversion(path) -> bool:
@@ -41,6 +41,43 @@ def _axle_names(record):
             raise InputError(f"channels {hit} all match axle channel '{w}'", source=record.path)
         out.append(hit[0])
     return out
+
+
+def _describe(record, axles, kind) -> str:
+    """'axle channels acc_fl, acc_fr, acc_rl, acc_rr in g, converted to m/s²'."""
+    units = {record.channels[a].source_unit for a in axles}
+    names = ", ".join(axles)
+    if units == {None}:
+        return f"axle channels {names} without units, taken as SI"
+    if len(units) == 1 and not any(record.channels[a].converted for a in axles):
+        return f"axle channels {names} in {units.pop()}"
+    within = ", ".join(f"{record.channels[a].source_unit}" for a in axles) if len(units) > 1 \
+        else units.pop()
+    return f"axle channels {names} in {within}, converted to {U.SI[kind]}"
+
+
+def replay_note(path) -> str | None:
+    """What the replay CSV `path` says of its conversion (its first comment line), or for a
+    CSV with units on its axle columns, which they are."""
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            first = fh.readline().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if first.startswith("# converted from "):
+        return first[2:]
+    from ..road_csv import _match_columns, _read_table
+    try:
+        header, units, _ = _read_table(path, str(path))
+        cols = _match_columns(header, str(path))
+    except InputError:
+        return None
+    axle = [(header[i], units.get(header[i])) for i in cols[1:]]
+    if not any(u for _, u in axle):
+        return None
+    return f"{path.name}: axle channels " + ", ".join(
+        f"{n} [{u}]" if u else f"{n} (no unit: SI)" for n, u in axle) + ", converted to SI"
 
 
 def replay_csv(path, cache_dir) -> tuple[Path, str | None]:
@@ -101,8 +138,8 @@ def replay_csv(path, cache_dir) -> tuple[Path, str | None]:
     fd, tmp = tempfile.mkstemp(dir=cache, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:
-            fh.write(f"# converted from {path.name} ({record.format}); axle channels "
-                     f"{', '.join(axles)}\n{header}\n")
+            fh.write(f"# converted from {path.name} ({record.format}): "
+                     f"{_describe(record, axles, kind)}\n{header}\n")
             np.savetxt(fh, body, delimiter=",", fmt="%.12g")
         os.replace(tmp, out)
     except BaseException:
