@@ -399,3 +399,21 @@ def test_the_replay_names_the_units_of_a_logger_csv(tmp_path):
     assert replay_note(p) == "axle.csv: axle channels fl [g], fr [g], rl [g], rr [g], converted to SI"
     p.write_text("time,fl,fr,rl,rr\n0,0,0,0,0\n")
     assert replay_note(p) is None
+
+
+def test_rates_too_different_for_one_band_table_share_the_slower_ones_bands(tmp_path):
+    """At 100 Hz the 1/3-octave bands end at 40 Hz (its upper edge 44.7 Hz < 50 Hz, the
+    50 Hz band's 56.2 Hz is not): the 1000 Hz channel's table stops there too, and the plot
+    draws both."""
+    t1, a1 = sine(fs=1000.0)
+    t2, a2 = sine(fs=100.0)
+    path = write_mdf(tmp_path / "mixed.mf4", [("fast", [("floor_az", a1, t1, "m/s²")]),
+                                              ("slow", [("deck_az", a2, t2, "m/s²")])])
+    proc = evaluate(path, "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    for s in out.values():
+        assert s["aw"] == pytest.approx(AW_4HZ, rel=0.01)
+        assert s["third_octave"]["centre_hz"][-1] == 40.0
+    assert "bands up to 40 Hz for every channel: channel 'deck_az' at 100 Hz" in proc.stderr
+    assert (tmp_path / "mixed_third_octave.png").read_bytes()[:4] == b"\x89PNG"

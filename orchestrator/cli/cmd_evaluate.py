@@ -194,6 +194,26 @@ def load_channels(path, specs, fs=None, time_column=None, f_low=0.5):
     return record, chosen, skipped, notes
 
 
+def _common_top_band(record, chosen, f_low: float, notes: list, f_high: float = 80.0) -> float:
+    """The top 1/3-octave band (Hz) every chosen channel resolves: channels at different rates
+    share one band table, up to what the slowest reaches."""
+    import math
+
+    from stretcher_fmi.comfort.octave import band_edges, band_numbers, nominal_centres
+    rates = {n: record.channels[n].fs for n in chosen}
+    slow = min(rates, key=rates.get)
+    bands = band_numbers(f_low, f_high)
+    lo, hi = band_edges(bands)
+    keep = [k for k in range(len(bands)) if hi[k] < rates[slow] / 2.0]
+    if len(set(rates.values())) == 1 or not keep or keep[-1] == len(bands) - 1:
+        return f_high
+    top = math.sqrt(lo[keep[-1]] * hi[keep[-1]])
+    nominal = float(nominal_centres(bands[keep[-1]:keep[-1] + 1])[0])
+    notes.append(f"1/3-octave bands up to {nominal:g} Hz for every channel: channel {slow!r} "
+                 f"at {rates[slow]:g} Hz resolves no higher")
+    return 1.05 * top
+
+
 def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumbent",
                   method="fft", f_low=0.5) -> dict:
     """Summaries of the channels of a measured file (CSV, MDF, TDMS, MAT, UFF): {"fs",
@@ -211,6 +231,7 @@ def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumb
             except InputError as exc:
                 raise InputError(f"--column {name}={weighting}: {exc}") from None
     record, chosen, skipped, notes = load_channels(path, specs, fs, time_column, f_low)
+    f_high = _common_top_band(record, chosen, f_low, notes)
     channels = {}
     for name, wname in chosen.items():
         c = record.channels[name]
@@ -219,7 +240,8 @@ def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumb
         except InputError as exc:
             raise InputError(str(exc), source=str(path)) from None
         try:
-            summary = comfort.summarize_channel(c.data, c.fs, w, method, f_low=f_low)
+            summary = comfort.summarize_channel(c.data, c.fs, w, method, f_low=f_low,
+                                                f_high=f_high)
         except InputError as exc:
             raise InputError(f"column {name!r}: {exc}", source=str(path)) from None
         summary.update(fs_hz=c.fs, unit="m/s²", unit_in_file=c.source_unit)
