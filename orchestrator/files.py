@@ -11,21 +11,26 @@ from contextlib import suppress
 from datetime import datetime
 from pathlib import Path
 
-from stretcher_fmi.errors import InputError
+from stretcher_fmi.errors import InputError, WriteError
 
 
 def atomic_write(path: Path, write) -> Path:
     """Call ``write(tmp_path)`` and move the result onto ``path``. The temporary name is
     unique to this process and call, so concurrent writers never share one."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         write(tmp)
         os.replace(tmp, path)
+    except WriteError:
+        raise
+    except OSError as exc:  # a full disk is a failed run naming the file, not bad input
+        raise WriteError(f"cannot write {path}: {exc.strerror or exc}") from exc
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        with suppress(OSError):
+            if tmp.exists():
+                tmp.unlink()
     return path
 
 
@@ -51,21 +56,37 @@ def write_json(path: Path, obj) -> Path:
     return atomic_write(path, lambda p: p.write_text(to_json(obj) + "\n"))
 
 
+def csv_header(columns: list[str]) -> str:
+    """One CSV header line, each name quoted where RFC 4180 needs it (a comma, a quote, a
+    line break): a name from a user's FMU cannot shift the columns."""
+    import csv
+    import io
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow(
+        [" ".join(str(c).splitlines()) for c in columns])  # a header stays one line
+    return buf.getvalue()
+
+
 def write_csv(path: Path, columns: list[str], data) -> Path:
     import numpy as np
 
     def write(p):
-        np.savetxt(p, data, delimiter=",", header=",".join(columns), comments="", fmt="%.9g")
+        np.savetxt(p, data, delimiter=",", header=csv_header(columns), comments="", fmt="%.9g")
     return atomic_write(path, write)
 
 
 def write_figure(path: Path, fig) -> Path:
     def write(p):
+        fmt = Path(path).suffix.lstrip(".") or "png"
+        # zlib level 3: a third faster than PIL's 6, the same size for plots (mostly white)
+        extra = {"pil_kwargs": {"compress_level": 3}} if fmt == "png" else {}
         with open(p, "wb") as fh:
-            fig.savefig(fh, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
+            fig.savefig(fh, dpi=110, format=fmt, **extra)
     out = atomic_write(path, write)
-    import matplotlib.pyplot as plt
-    plt.close(fig)
+    import sys
+    plt = sys.modules.get("matplotlib.pyplot")  # a figure made without pyplot: nothing to close
+    if plt is not None:
+        plt.close(fig)
     return out
 
 

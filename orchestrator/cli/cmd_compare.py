@@ -6,7 +6,7 @@ from stretcher_fmi.errors import InputError, StretcherError
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_csv, write_json
 from ..schema import SCHEMA_VERSION
-from .common import (add_output_arguments, add_scenario_arguments, error_line,
+from .common import (add_output_arguments, add_scenario_arguments, error_line, integer,
                      isolator_fmu_from_args, scenario_from_args)
 from .output import table
 
@@ -24,7 +24,7 @@ def register(sub) -> None:
     road = next(a for a in p._actions if a.dest == "road")
     road.help += ("; several, comma-separated (--road gravel,asphalt): one table with a "
                   "column per road, each road's compare.csv and plots prefixed by its name")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
+    p.add_argument("--jobs", type=integer, default=1, metavar="N",
                    help="run up to N variants at once (default 1); each runs in its own "
                         "process, so a crashing variant costs only itself")
     add_output_arguments(p, json="print the comparison as JSON")
@@ -33,6 +33,7 @@ def register(sub) -> None:
 
 NOT_RUN = "not run: interrupted before it started"
 COMPARE_PORTS = ("Vehicle.floor_az", "Occupant.deck_az")  # compare.csv: per variant
+STOP_GRACE = 20.0  # s a running candidate has to stop after an interrupt, then it is killed
 HEAVE_NOTE = ("f_n, zeta: deck heave with deck + patient as one mass on the mounts' vertical "
               "tangent stiffness and damping at rest, floor held (zeta > 1: no oscillation)")
 
@@ -58,9 +59,9 @@ def sweep(cases: dict, jobs: int = 1, progress=None, isolate: bool = True,
     only that candidate; isolate=False runs them here, one after the other. Results come
     in the order of `cases` and equal individual `scenario.run` calls. Ctrl-C: running
     candidates stop at their next step (partial results), the others are NOT_RUN.
-    observers: label -> extra observers for that candidate (orchestrator.cosim.faults).
+    observers: label -> extra observers for that candidate.
     """
-    from ..cosim.faults import deferred_interrupt
+    from ..cosim.interrupts import deferred_interrupt
     from ..cosim.fmu_build import ensure_fmus
     if jobs < 1:
         raise InputError(f"jobs must be at least 1, got {jobs}")
@@ -97,7 +98,11 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
     todo = list(cases.items())
     running = {}  # sentinel -> (label, process, connection, start time)
 
+    parent = os.getpid()
+
     def child(conn, label, sc, obs):
+        from ..cosim.interrupts import die_with_parent
+        die_with_parent(parent)  # a parent killed outright takes its workers with it
         # not the parent's deferring handler: a Ctrl-C before run() defers it stops here
         signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
@@ -119,7 +124,7 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
         if progress:
             progress(label)
 
-    forwarded = False
+    forwarded = None  # when the interrupt was forwarded to the running candidates
     while todo or running:
         while todo and len(running) < jobs and not interrupt.pending:
             label, sc = todo.pop(0)
@@ -129,8 +134,8 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
             proc.start()
             send.close()
             running[proc.sentinel] = (label, proc, recv, time.monotonic())
-        if interrupt.pending and not forwarded:
-            forwarded = True  # the children stop at their next step with partial results
+        if interrupt.pending and forwarded is None:
+            forwarded = time.monotonic()  # the children stop at their next step, partial
             for _, proc, _, _ in running.values():
                 os.kill(proc.pid, signal.SIGINT)
             todo.clear()
@@ -151,6 +156,9 @@ def _sweep_isolated(cases, jobs, progress, observers, timeout, interrupt, result
             elif timeout is not None and now - t0 > timeout:
                 proc.kill()
                 outcome = f"timed out after {timeout:g} s"
+            elif forwarded is not None and now - forwarded > STOP_GRACE:
+                proc.kill()  # it did not stop at the interrupt: a stop is never unbounded
+                outcome = f"killed: it did not stop within {STOP_GRACE:g} s of the interrupt"
             else:
                 continue
             recv.close()
@@ -182,6 +190,13 @@ def split_roads(text: str) -> list[str]:
     return parts
 
 
+def _row_label(name: str, result, duration: float) -> str:
+    """The variant's name, and for a drive cut short how much of it its figures cover."""
+    if not result.partial:
+        return name
+    return f"{name} (partial: {result.summary['duration_s']:.3g} of {duration:g} s)"
+
+
 def road_label(road: str) -> str:
     """A file-name-safe label of a road (csv:PATH → the file's stem)."""
     import re
@@ -206,6 +221,7 @@ def _road_report(scenarios, results, params, heave, notes, out, prefix=""):
                            "speed_kmh": driven_speed(next(iter(params.values()))),
                            "duration_s": first_sc.duration, "step_s": first_sc.step},
               "variants": {n: dict(r.summary, deck_heave=heave[n]) for n, r in ok.items()},
+              "partial_variants": [n for n, r in ok.items() if r.partial],
               "failed": failed, "partial": partial,
               "notes": [HEAVE_NOTE] + [n for n in notes if n]}
     if not prefix:
@@ -293,7 +309,7 @@ def main(args) -> int:
     else:
         _print_roads(roads, reports, oks, heave, report["notes"])
         print(f"results in {out}/")
-    from ..cosim.faults import interrupt_exit_code
+    from ..cosim.interrupts import interrupt_exit_code
     return interrupt_exit_code() if partial else 1 if any_failed else 0
 
 
@@ -334,7 +350,7 @@ def _print_one(args, report, ok, failed, partial, heave, out) -> int:
     if args.json:
         print(to_json(report))
     else:
-        rows = [[n, r.summary["floor"]["aw_z"], r.summary["deck"]["aw_z"], r.summary["pelvis"]["aw_z"],
+        rows = [[_row_label(n, r, args.duration), r.summary["floor"]["aw_z"], r.summary["deck"]["aw_z"], r.summary["pelvis"]["aw_z"],
                  r.summary["isolation_efficiency_pct"], r.summary["static_deflection_mm"],
                  (heave[n] or {}).get("natural_frequency_hz", "n/a"),
                  (heave[n] or {}).get("damping_ratio", "n/a"),
@@ -349,6 +365,12 @@ def _print_one(args, report, ok, failed, partial, heave, out) -> int:
             print(f"note: {note}")
         for n, err in failed.items():
             print(f"{n}: FAILED: {err}")
+        cut = [n for n, r in ok.items() if r.partial]
+        if partial:
+            print(f"PARTIAL: interrupted; {len(cut)} row(s) marked partial cover only the "
+                  f"part of the drive done" + (f", {len(failed)} variant(s) not finished"
+                                               if failed else "")
+                  + "; compare.json says partial")
         print(f"results in {out}/")
-    from ..cosim.faults import interrupt_exit_code
+    from ..cosim.interrupts import interrupt_exit_code
     return interrupt_exit_code() if partial else 1 if failed else 0

@@ -19,7 +19,7 @@ import json
 import math
 from pathlib import Path
 
-from stretcher_fmi.errors import InputError
+from stretcher_fmi.errors import InputError, WriteError
 
 from .common import decimal
 
@@ -232,6 +232,7 @@ def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumb
                 raise InputError(f"--column {name}={weighting}: {exc}") from None
     record, chosen, skipped, notes = load_channels(path, specs, fs, time_column, f_low)
     f_high = _common_top_band(record, chosen, f_low, notes)
+    from stretcher_fmi.comfort.evaluate import g_unit
     channels = {}
     for name, wname in chosen.items():
         c = record.channels[name]
@@ -239,12 +240,20 @@ def evaluate_file(path, columns=None, fs=None, time_column=None, posture="recumb
             w = comfort.get_weighting(wname or comfort.default_weighting(name, posture))
         except InputError as exc:
             raise InputError(str(exc), source=str(path)) from None
+        signal = c.data
+        unit = g_unit(name) if c.source_unit is None else None
+        if unit is not None:  # named in g: the figures are m/s², as every other channel's
+            signal = signal * unit[1]
+            notes.append(f"{name}: in {unit[0]} by its name, converted to m/s² "
+                         f"(× {unit[1]:g})")
         try:
-            summary = comfort.summarize_channel(c.data, c.fs, w, method, f_low=f_low,
+            summary = comfort.summarize_channel(signal, c.fs, w, method, f_low=f_low,
                                                 f_high=f_high)
         except InputError as exc:
             raise InputError(f"column {name!r}: {exc}", source=str(path)) from None
         summary.update(fs_hz=c.fs, unit="m/s²", unit_in_file=c.source_unit)
+        if unit is not None:
+            summary["converted_from"] = unit[0]
         channels[name] = summary
     warnings = []
     need = min_duration(f_low)
@@ -364,8 +373,7 @@ def third_octave_figure(result: dict, title: str):
     from stretcher_fmi.comfort import band_factors
     from stretcher_fmi.comfort.octave import band_numbers
 
-    from .plots import _plt
-    plt = _plt()
+    from .plots import figure
     ch = result["channels"]
     top = max(max(s["third_octave"]["rms"]) for s in ch.values())
     floor = top / 10 ** DECADES
@@ -386,8 +394,8 @@ def third_octave_figure(result: dict, title: str):
             members.append((name, oct_, keep))
     if not groups:
         return None, notes
-    fig, axes = plt.subplots(len(groups), 1, figsize=(10, 3.6 * len(groups) + 0.6),
-                             sharex=True, squeeze=False)
+    fig, axes = figure((10, 3.6 * len(groups) + 0.6), len(groups), 1, sharex=True,
+                       squeeze=False)
     fmt = FuncFormatter(lambda v, _: f"{v:g}")
     grays = np.linspace(0.75, 0.2, len(_BOUNDARIES))
     for ax, (weighting, members) in zip(axes[:, 0], groups.items()):
@@ -460,6 +468,8 @@ def run(args) -> int:
             plot, not_drawn = write_plot(result, plot, f"{path.name}: 1/3-octave spectra and "
                                                        "ISO 2631-1 Annex C comfort boundaries")
         except OSError as exc:  # the figures are extra: the evaluation stands without them
+            if isinstance(exc, WriteError) and args.plot:
+                raise  # a full disk: a failed write naming the file (exit 1)
             if args.plot:
                 raise InputError(f"--plot {wanted}: cannot write it: {exc.strerror or exc}") from None
             plot, unwritable = None, exc.strerror or str(exc)
@@ -467,7 +477,7 @@ def run(args) -> int:
         print(json.dumps(result["channels"], indent=2, allow_nan=False))
     else:
         print(format_table(path, result, args.posture))
-    for note in result.get("notes", []):
+    for note in result.get("notes", ()):
         print(f"note: {note}", file=info)
     if result["skipped"]:
         print(f"skipped (not accelerations by name): {', '.join(result['skipped'])}", file=info)

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from stretcher_fmi.errors import InputError
 
-from ..cosim.scenario import DEFAULT_STEP, ROAD_CHOICES, Scenario
+from ..cosim.experiment import DEFAULT_STEP
+from ..cosim.roads import ROAD_CHOICES
 from ..cosim.system import ISOLATOR_VARIANTS, check_variant, isolator_variant
 
 
@@ -18,6 +19,38 @@ def decimal(text: str) -> float:
         return parse_decimal(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"'{text}' is not a plain decimal number") from None
+
+
+def integer(text: str) -> int:
+    """argparse type: a plain decimal integer (ASCII digits only: no '1_0', '١٢', '0x10')."""
+    import re
+    s = str(text).strip()
+    if not re.fullmatch(r"[+-]?[0-9]+", s):
+        raise argparse.ArgumentTypeError(f"'{text}' is not a plain whole number")
+    return int(s)
+
+
+def non_negative_int(text: str) -> int:
+    value = integer(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
+    return value
+
+
+def masses_list(text: str) -> tuple:
+    """argparse-style reading of 'KG,KG,...': plain decimals only (no '7_5', '١٢')."""
+    out = []
+    for item in str(text).split(","):
+        if not item.strip():
+            continue
+        try:
+            out.append(decimal(item))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not a comma list of kilograms "
+                                             f"('{item.strip()}' is not a plain decimal)") from None
+    if not out:
+        raise argparse.ArgumentTypeError("name at least one patient mass in kg")
+    return tuple(out)
 
 
 def positive_float(text: str) -> float:
@@ -59,11 +92,31 @@ def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) ->
                         "flag given beside it replaces the stored value and says so)")
 
 
+class Once(argparse.Action):
+    """An option that takes one value: given twice, it is refused (never the last silently)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if getattr(namespace, f"_seen_{self.dest}", False):
+            parser.error(f"{option_string} given twice; give it once")
+        setattr(namespace, f"_seen_{self.dest}", True)
+        setattr(namespace, self.dest, values)
+
+
 def add_isolator_fmu_argument(p) -> None:
-    p.add_argument("--isolator-fmu", default=None, metavar="FILE.fmu",
+    p.add_argument("--isolator-fmu", default=None, metavar="FILE.fmu", action=Once,
                    help="your own isolator FMU in the Isolator slot (checked against the "
                         "contract first: `stretcher-fmi params --contract`); --set "
                         "Isolator.X=... reaches its parameters")
+    add_fmu_timeout_argument(p)
+
+
+def add_fmu_timeout_argument(p) -> None:
+    from ..cosim.watchdog import DEFAULT_TIMEOUT
+    p.add_argument("--fmu-timeout", type=positive_float, default=DEFAULT_TIMEOUT, metavar="S",
+                   action=Once,
+                   help=f"longest FMI call of a user's FMU, in s (default {DEFAULT_TIMEOUT:g}): "
+                        f"a call that takes longer fails the run, naming the component, the "
+                        f"FMI function and the time")
 
 
 def add_variants_argument(p: argparse.ArgumentParser, default: str) -> None:
@@ -95,7 +148,7 @@ def add_set_argument(p, help: str, metavar: str = "INSTANCE.PARAM=VALUE") -> Non
 
 def add_jobs_arguments(p: argparse.ArgumentParser, help: str, scheduler: str | None = None) -> None:
     """--jobs N local processes and, for the studies that scale out, --scheduler ADDRESS."""
-    p.add_argument("--jobs", type=int, default=1, metavar="N", help=help)
+    p.add_argument("--jobs", type=integer, default=1, metavar="N", help=help)
     if scheduler:
         p.add_argument("--scheduler", default=None, metavar="ADDRESS", help=scheduler)
 
@@ -139,6 +192,7 @@ def scenario_from_args(args, isolator: str | None = None) -> Scenario:
         chosen = "WireRope"
     if chosen is not None:
         chosen = check_variant(chosen)  # a variant in any case, or a user's FMU
+    from ..cosim.scenario import Scenario
     stored = bool(args.system)  # unset flags take the system's stored values
     return Scenario(isolator=chosen, road=args.road or (None if stored else "gravel"),
                     speed_kmh=args.speed,
@@ -152,19 +206,23 @@ class Progress:
     """tqdm progress bar on stderr (silent when stderr is not a terminal and quiet=True)."""
 
     def __init__(self, desc: str, total: int = 100, quiet: bool = False):
+        self.bar, self._last = None, 0
+        if quiet or not sys.stderr.isatty():
+            return  # tqdm is imported only for a bar that shows
         from tqdm import tqdm
         self.bar = tqdm(total=total, desc=desc, unit="%", file=sys.stderr, leave=False,
-                        disable=quiet or not sys.stderr.isatty(), bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
-        self._last = 0
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
 
     def __call__(self, k: int, n: int) -> None:
         pct = int(100 * k / n)
         if pct > self._last:
-            self.bar.update(pct - self._last)
+            if self.bar is not None:
+                self.bar.update(pct - self._last)
             self._last = pct
 
     def close(self):
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
 
 
 # library parameter name -> the flag that sets it: errors of the library name the parameter
@@ -178,7 +236,7 @@ FLAGS = {
     "seed": "--seed", "screen": "--screen", "max_static_mm": "--max-static-mm",
     "resume": "--resume", "jobs": "--jobs", "scheduler": "--scheduler", "out": "--out",
     "fs": "--fs", "time_column": "--time-column", "columns": "--column",
-    "masses": "--masses", "quantile": "--quantile",
+    "masses": "--masses", "quantile": "--quantile", "fmu_timeout": "--fmu-timeout",
 }
 
 

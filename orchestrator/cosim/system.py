@@ -20,6 +20,7 @@ from pathlib import Path
 
 from stretcher_fmi import ports
 from stretcher_fmi.errors import InputError
+from stretcher_fmi.isolators import VARIANT_NAMES
 
 from .experiment import DEFAULT_STEP, DEFAULT_STOP
 
@@ -39,8 +40,7 @@ for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 SYSTEM_DIR = Path(__file__).parent / "default_system"
-ISOLATOR_VARIANTS = ("WireRope", "Damped", "TwoStage", "SemiActive", "QuasiZeroStiffness", "SelfLevelling",
-                     "LevellingQZS", "LevelledSemiActive", "ActiveSkyhook")
+ISOLATOR_VARIANTS = VARIANT_NAMES  # the registry's (stretcher_fmi.isolators.REGISTRY)
 VEHICLE_VARIANTS = ("Vehicle", "Rig")
 
 
@@ -509,6 +509,7 @@ def shipped_parameter_sets() -> dict[str, dict]:
         Set name -> parameter name -> value.
     """
     from stretcher_fmi.layout import DEFAULT_MOUNTS
+    from stretcher_fmi.occupant import DECK_MASS, PATIENT_MASS
     layout = {}
     for i, (dx, dy) in enumerate(DEFAULT_MOUNTS, start=1):
         layout[f"mount{i}_dx"] = dx
@@ -516,16 +517,12 @@ def shipped_parameter_sets() -> dict[str, dict]:
     return {"Road": {"road_class": 3, "speed_kmh": 40.0},
             "Vehicle": dict(layout, stretcher_x=-1.2),
             "Isolator": dict(layout),
-            "Occupant": dict(layout, deck_mass=40.0, patient_mass=75.0)}
+            "Occupant": dict(layout, deck_mass=DECK_MASS, patient_mass=PATIENT_MASS)}
 
 
 def _physics_connectors(source: str):
-    from stretcher_fmi.isolators import VARIANTS
-    from stretcher_fmi.occupant import Occupant
-    from stretcher_fmi.rig import Rig
-    from stretcher_fmi.road import Road
-    from stretcher_fmi.vehicle import Vehicle
-    cls = dict(VARIANTS, Road=Road, Vehicle=Vehicle, Rig=Rig, Occupant=Occupant)[source]
+    from .components import physics_class
+    cls = physics_class(source)
     return ([(p.name, "input", p.unit) for p in cls.INPUTS]
             + [(p.name, "output", p.unit) for p in cls.OUTPUTS])
 

@@ -1,4 +1,4 @@
-"""`study design`: which stretcher support holds for every patient (issue 18).
+"""`study design`: which stretcher support holds for every patient.
 
 An ambulance carries patients of 50 to 110 kg on gravel and on asphalt, over bumps. Per class
 of support (passive, adjustable passive, semi-active, active) every variant of the class is
@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+
+from stretcher_fmi.occupant import PATIENT_MASS
 
 from .design_eval import EvalSpec, evaluate_task
 from .optimize import OptimizeConfig, optimize, parse_objectives, parse_var
@@ -111,24 +113,33 @@ class DesignStudy:
                                                                    zip(candidates, specs)])):
             c["fmu"] = res
         recommended = self._recommend(candidates)
-        self.progress("sensitivity of the recommended designs (±20 % each parameter)")
-        for rec in recommended.values():
-            rec["sensitivity"] = self._sensitivity(rec, runs[rec["variant"]]["screen"])
-        self.progress("signals of the plots")
-        from .design_figures import design_detail
-        for rec in recommended.values():
-            mass = _limiting_mass(rec["fmu"])
-            rec["detail_mass"] = mass
-            rec["detail"] = design_detail(rec["variant"], rec["design"],
-                                          {"Occupant.patient_mass": mass},
-                                          duration=self.b.detail_duration, backend="monolithic")
-        semi = recommended.get("semi-active")
-        if semi is not None:
-            semi["passivity"] = self._passivity(semi)
-        return {"budget": self.b.__dict__, "seed": self.seed, "masses": list(self.masses),
-                "quantile": self.quantile, "targets": TARGETS, "limit_mm": LIMIT_MM,
-                "executor": self.ex.describe(), "runs": runs, "candidates": candidates,
-                "recommended": recommended}
+        study = {"budget": self.b.__dict__, "seed": self.seed, "masses": list(self.masses),
+                 "quantile": self.quantile, "targets": TARGETS, "limit_mm": LIMIT_MM,
+                 "executor": self.ex.describe(), "runs": runs, "candidates": candidates,
+                 "recommended": recommended, "partial": None}
+        # the verdicts stand from here on: a stop signal keeps them (marked partial)
+        step = "the sensitivity of the recommended designs"
+        try:
+            self.progress("sensitivity of the recommended designs (±20 % each parameter)")
+            for rec in recommended.values():
+                rec["sensitivity"] = self._sensitivity(rec, runs[rec["variant"]]["screen"])
+            step = "the signals of the plots"
+            self.progress("signals of the plots")
+            from .design_figures import design_detail
+            for rec in recommended.values():
+                mass = _limiting_mass(rec["fmu"])
+                rec["detail_mass"] = mass
+                rec["detail"] = design_detail(rec["variant"], rec["design"],
+                                              {"Occupant.patient_mass": mass},
+                                              duration=self.b.detail_duration,
+                                              backend="monolithic")
+            step = "the semi-active class's passivity check"
+            semi = recommended.get("semi-active")
+            if semi is not None:
+                semi["passivity"] = self._passivity(semi)
+        except KeyboardInterrupt:
+            study["partial"] = f"interrupted during {step}"
+        return study
 
     # ---- steps --------------------------------------------------------------------------
     def _candidates(self, runs) -> list[dict]:
@@ -272,9 +283,9 @@ def _limiting_mass(res: dict) -> float:
     wm = res.get("worst_mass") or {}
     roads = res.get("roads") or {}
     if not wm or not roads:
-        return 75.0
+        return PATIENT_MASS
     road = min(roads, key=lambda r: roads[r]["efficiency_pct"])
-    return float(wm.get(road, 75.0))
+    return float(wm.get(road, PATIENT_MASS))
 
 
 def run_design_study(quick: bool, executor, seed: int = 1, progress=None,

@@ -1,4 +1,4 @@
-"""Virtual shaker-rig study (issue 5): transmissibility of isolator variants from time-domain
+"""Virtual shaker-rig study: transmissibility of isolator variants from time-domain
 runs of Rig (as instance "Vehicle") <-> Isolator <-> Occupant.
 
 Stepped sine: every frequency is its own run. The Rig fades the sine in over 2 periods, the
@@ -266,8 +266,12 @@ def run_tasks(tasks: list, jobs: int = 1, progress=None) -> list:
     out = []
     if jobs > 1 and len(tasks) > 1:
         import multiprocessing as mp
+        import os
         from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork")) as pool:
+
+        from ..cosim.interrupts import die_with_parent
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork"),
+                                 initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
             for item in pool.map(_task, tasks):
                 out.append(item)
                 if progress:

@@ -1,4 +1,4 @@
-"""Where design evaluations run (issue 6, item 4): this process, a local process pool
+"""Where design evaluations run: this process, a local process pool
 (``--jobs N``) or a Dask distributed cluster (``--scheduler ADDRESS``).
 
 Every executor has ``map(fn, items) -> list`` in the order of ``items``, with
@@ -77,7 +77,11 @@ class PoolExecutor(SerialExecutor):
     def _make(self):
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
-        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=mp.get_context("fork"))
+
+        from ..cosim.interrupts import die_with_parent
+        # workers die with this process, however it ends (kill -9 too)
+        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=mp.get_context("fork"),
+                                         initializer=die_with_parent, initargs=(os.getpid(),))
 
     def map(self, fn, items, fmus: bool = True) -> list:
         from concurrent.futures.process import BrokenProcessPool

@@ -1,4 +1,4 @@
-"""ActiveSkyhook isolator (issue 18, item 3): the ideal active-force isolator, the upper bound.
+"""ActiveSkyhook isolator: the ideal active-force isolator, the upper bound.
 
 Per mount, along local z: SelfLevelling's levelled soft spring kz and damper cz, plus a force
 actuator between floor and deck. With l the local z extension from the levelled state, l̇ its
@@ -34,7 +34,7 @@ from dataclasses import replace
 from ..component import Param, Port, State
 from .base import N, IsolatorBase
 from .elements import active_force_command, actuator_delivered_force
-from .levelling import SelfLevelling
+from .selflevelling import SelfLevelling
 from .variants import SemiActive
 
 _DEFAULTS = {"kz": 4000.0, "cz": 300.0}  # spring and damper (module docstring)

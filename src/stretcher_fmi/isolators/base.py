@@ -35,10 +35,10 @@ from .. import ports
 from ..component import Component, Param, Port
 from ..errors import ParameterError
 from ..layout import mount_layout_params
+from ..occupant import DECK_MASS, PATIENT_MASS
 from .elements import limiter_force
 
 G = 9.81
-DECK_MASS, PATIENT_MASS = 40.0, 75.0  # kg, assumed defaults (common brief)
 STATIC_LOAD = (DECK_MASS + PATIENT_MASS) * G / 4.0  # N per mount, 282.0375
 N = ports.N_MOUNTS
 _NI = 6 * N  # first top input index
@@ -330,6 +330,9 @@ class IsolatorBase(Component):
     OUTPUTS = _outputs()
     FEEDTHROUGH = _feedthrough()
     LAZY_STEP_OUTPUTS = True  # fmu_glue: outputs formed when read (they depend on inputs)
+    # False for a law with no tangent at rest (a skyhook switching there): the linear screen
+    # refuses the variant (linear_chain.NOT_LINEARISABLE)
+    TANGENT_AT_REST = True
     # a variant whose law is not rope x, y plus _fz sets a method
     # _local_force(m, lx, ly, lz, wx, wy, wz, x, u) -> (f_x, f_y, f_z) (output_map)
     _local_force = None
