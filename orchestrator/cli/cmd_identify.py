@@ -8,6 +8,7 @@ from stretcher_fmi.errors import InputError
 
 from ..cosim.system import isolator_variant
 from ..files import ResultFolder, to_json, write_figure, write_json
+from ..schema import versioned
 from .common import add_output_arguments, add_set_argument, decimal, integer, parse_overrides
 from .output import table
 
@@ -20,9 +21,12 @@ def register(sub) -> None:
                     "and measured floor/body accelerations (floor_az, mount{i}_az, body_az). "
                     "Repeats the GA with several seeds for a confidence figure, reports the "
                     "model error (relative error of weighted r.m.s.) and an overlay plot.")
-    p.add_argument("csv", type=Path, metavar="CSV", help="measured record")
-    p.add_argument("--kind", choices=["acceleration", "displacement"], default="acceleration",
-                   help="what the axle channels hold (default acceleration, integrated)")
+    p.add_argument("csv", type=Path, metavar="RECORD",
+                   help="measured record: CSV, MDF4, TDMS, MAT (v5, v7.3) or UFF 58 (units "
+                        "converted to SI)")
+    p.add_argument("--kind", choices=["acceleration", "displacement"], default=None,
+                   help="what the axle channels hold (default: as their units say, "
+                        "acceleration without units; acceleration is integrated)")
     p.add_argument("--highpass", type=decimal, default=0.3, metavar="HZ",
                    help="high-pass of the acceleration integration (default 0.3 Hz)")
     p.add_argument("--response", default=None, metavar="LIST",
@@ -83,6 +87,7 @@ def main(args) -> int:
         chk = fmu_check(record, values, args.isolator, highpass=args.highpass)
         fmu_sig = chk.pop("_signals")
         rep["fmu_chain"] = chk
+    rep = versioned(rep)
     write_json(out / "identify.json", rep)
     fig = overlay_plot(record, quick, fmu_sig, out / "identify.png")
     if args.json:
@@ -102,6 +107,8 @@ def print_report(rep: dict) -> None:
     for name, v in rep["parameters"].items():
         cv = v["std"] / v["mean"] * 100.0 if v["mean"] else math.nan
         rows.append([name, v["mean"], v["std"], cv, v["min"], v["max"]])
+    if rep.get("units"):
+        print(f"units: {rep['units']}")
     print(table(rows, ["parameter", "mean", "std over seeds", "CV %", "min", "max"]))
     rows = []
     fmu = rep.get("fmu_chain", {}).get("errors", {})

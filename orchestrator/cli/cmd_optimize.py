@@ -9,6 +9,7 @@ from stretcher_fmi.errors import InputError
 from ..cosim.experiment import DEFAULT_STEP
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_figure, write_json
+from ..schema import versioned
 from .common import (
     add_jobs_arguments,
     add_output_arguments,
@@ -178,6 +179,7 @@ def main(args) -> int:
     rep["checkpoint"] = str(checkpoint)
     if rep.get("interrupted"):  # the generations done are kept, marked partial
         return _interrupted(rep, out, checkpoint, args.json)
+    rep = versioned(rep)
     write_json(out / "optimize.json", rep)
     figures = write_plots(rep, out)
     if args.json:

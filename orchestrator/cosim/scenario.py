@@ -100,7 +100,7 @@ def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict
             raise InputError(f"road CSV {path} is a folder, not a file")
         if not path.is_file():
             raise InputError(f"road CSV not found: {path}")
-        params = {"road_type": 3, "csv_path": str(path.resolve())}
+        params = {"road_type": 3, **replay_parameters(path)}
     else:
         try:
             params = road_preset(road)
@@ -110,6 +110,33 @@ def road_parameters(road: str, speed_kmh: float | None, duration: float) -> dict
         params["speed_kmh"] = float(speed_kmh)
     params["duration"] = float(duration)
     return params
+
+
+def replay_parameters(path) -> dict:
+    """The Road's csv_path (and csv_kind, where the units say) for a measured record: a CSV
+    as it is, another format (MDF, TDMS, MAT, UFF) converted to one in the cache folder
+    (`stretcher_fmi.records.axle`).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict
+    """
+    from stretcher_fmi.records.axle import needs_conversion, replay_csv, replay_note
+    from stretcher_fmi.road_csv import KINDS
+    if not needs_conversion(path):
+        _notes_once([n for n in [replay_note(path)] if n])
+        return {"csv_path": str(Path(path).resolve())}
+    from .fmu_build import default_cache_dir
+    csv_path, kind = replay_csv(path, default_cache_dir().parent / "records")
+    _notes_once([n for n in [replay_note(csv_path)] if n])
+    out = {"csv_path": str(csv_path.resolve())}
+    if kind is not None:
+        out["csv_kind"] = KINDS.index(kind)
+    return out
 
 
 def load_system(scenario: Scenario) -> System:
