@@ -145,7 +145,7 @@ def print_calibration(rows) -> None:
 
 def timed_algorithm():
     """A Gauss-Seidel step that times every FMI call per instance (benchmark only)."""
-    from orchestrator.cosim.master import GaussSeidel
+    from orchestrator.cosim.algorithms import GaussSeidel
     clock = time.perf_counter
 
     class TimedGaussSeidel(GaussSeidel):
@@ -212,7 +212,8 @@ def _timer_cost(n=200_000) -> float:
 
 def instrumented_run(duration, paths):
     """One run with the timed algorithm: (per-FMU µs/step dict, loop seconds, data)."""
-    from orchestrator.cosim.master import DivergenceGuard, Master, Recorder
+    from orchestrator.cosim.master import Master
+    from orchestrator.cosim.observers import DivergenceGuard, Recorder
     from orchestrator.cosim.scenario import RECORDED, prepare
     sc = scenario(duration)
     system, params = prepare(sc)

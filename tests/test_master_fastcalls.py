@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestrator.cosim.master import FMI2_WARNING, FastCalls, Master
+from orchestrator.cosim.instance import FMI2_WARNING, FastCalls
+from orchestrator.cosim.master import Master
 from orchestrator.cosim.scenario import Scenario, prepare
 from stretcher_fmi.errors import SimulationError
 

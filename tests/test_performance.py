@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.cosim.master import DivergenceGuard, Master, Recorder
+from orchestrator.cosim.master import Master
+from orchestrator.cosim.observers import DivergenceGuard, Recorder
 from orchestrator.cosim.scenario import RECORDED, Scenario, load_system, parameters_for
 from stretcher_fmi.comfort.evaluate import weighted_rms
 from stretcher_fmi.errors import SimulationError

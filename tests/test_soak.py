@@ -125,7 +125,7 @@ PARAMS = {"Damped": {"kz": 5000.0, "cz": 800.0, "static_load1": 300.0},
 def soak_fmu(name, mode, n):
     from orchestrator.cosim.components import physics_class
     from orchestrator.cosim.fmu_build import ensure_fmus
-    from orchestrator.cosim.master import FmuInstance
+    from orchestrator.cosim.instance import FmuInstance
     path = ensure_fmus(names=[name])[name]
     cls = physics_class(name)
     ins, outs = cls.input_names(), cls.output_names()
@@ -155,7 +155,8 @@ def soak_chain(mode, n):
     import numpy as np
 
     from orchestrator.cosim.fmu_build import ensure_fmus
-    from orchestrator.cosim.master import Master, Recorder
+    from orchestrator.cosim.master import Master
+    from orchestrator.cosim.observers import Recorder
     from orchestrator.cosim.scenario import RECORDED, Scenario, prepare
     paths = ensure_fmus()
     system, params = prepare(Scenario(isolator="WireRope", duration=0.1))
@@ -214,7 +215,7 @@ def out_of_order():
 
     from orchestrator.cosim.components import physics_class
     from orchestrator.cosim.fmu_build import ensure_fmus
-    from orchestrator.cosim.master import _STATUS, FmuInstance
+    from orchestrator.cosim.instance import _STATUS, FmuInstance
     fixed = {"Damped": "kz", "Occupant": "patient_mass"}
     paths = ensure_fmus(names=list(fixed))
 

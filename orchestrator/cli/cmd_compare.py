@@ -60,11 +60,11 @@ def sweep(cases: dict, jobs: int = 1, progress=None, isolate: bool = True,
     from ..cosim.fmu_build import ensure_fmus
     if jobs < 1:
         raise InputError(f"jobs must be at least 1, got {jobs}")
-    from ..cosim import master
+    from ..cosim import fmu_file
     for path in ensure_fmus().values():  # build and unpack once here, not in every worker
-        master.model_description(path)
-        if isolate and hasattr(master, "_extract"):
-            master._extract(path)
+        fmu_file.model_description(path)
+        if isolate:
+            fmu_file._extract(path)
     observers = observers or {}
     results: dict = {}
     with deferred_interrupt() as interrupt:

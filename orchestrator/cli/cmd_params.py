@@ -60,7 +60,7 @@ def parameter_table(scenario) -> list[dict]:
 
 
 def _fmu_rows(instance, source, path, values) -> list[dict]:
-    from ..cosim.master import model_description, unit_of
+    from ..cosim.fmu_file import model_description, unit_of
     rows = []
     for v in model_description(path).modelVariables:
         if v.causality != "parameter":

@@ -22,6 +22,8 @@ from pathlib import Path
 from stretcher_fmi import ports
 from stretcher_fmi.errors import InputError
 
+from .fmu_file import model_description, unit_of
+
 REQUIRED_PARAMETERS = tuple(f"static_load{i}" for i in range(1, ports.N_MOUNTS + 1))
 OPTIONAL_PARAMETERS = tuple([f"mount{i}_{q}" for i in range(1, ports.N_MOUNTS + 1)
                              for q in ("dx", "dy")]
@@ -131,7 +133,6 @@ def check_isolator_fmu(path: Path) -> tuple[list[str], list[str]]:
     (list of str, list of str)
         Problems, warnings.
     """
-    from .master import model_description, unit_of
     md = model_description(path)
     where = f"{Path(path).name}: modelDescription.xml"
     problems: list[str] = []
@@ -203,5 +204,4 @@ def parameter_names(path: Path) -> set[str]:
     set of str
         The names of its variables of causality parameter.
     """
-    from .master import model_description
     return {v.name for v in model_description(path).modelVariables if v.causality == "parameter"}

@@ -236,7 +236,7 @@ def flush_notes() -> None:
 
 
 def _fmu_ports(path: Path) -> tuple[set, set]:
-    from .master import model_description
+    from .fmu_file import model_description
     md = model_description(path)
     return ({v.name for v in md.modelVariables if v.causality == "input"},
             {v.name for v in md.modelVariables if v.causality == "output"})
@@ -585,7 +585,7 @@ def _static_loads(system, params, user, foreign=None):
 
 
 def _start_values(path: Path) -> dict:
-    from .master import model_description
+    from .fmu_file import model_description
     out = {}
     for v in model_description(path).modelVariables:
         if v.causality == "parameter":
@@ -751,7 +751,8 @@ def run(scenario: Scenario, fmu_paths: dict | None = None, progress=None, master
 def _run(scenario, fmu_paths, progress, master, observers, interrupt) -> RunResult:
     from .coupling_check import RoadSamples
     from .fmu_build import ensure_fmus
-    from .master import DivergenceGuard, Master, Recorder
+    from .master import Master
+    from .observers import DivergenceGuard, Recorder
 
     system, params = prepare(scenario)
     notes = design_warnings(system, params)

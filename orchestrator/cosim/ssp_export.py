@@ -11,7 +11,7 @@ def export(scenario, output: Path, force: bool = False) -> Path:
     every parameter it has (declared defaults, .ssv values, road preset, derived static
     loads, overrides), so another master runs exactly what `run` would."""
     from .fmu_build import ensure_fmus
-    from .master import model_description
+    from .fmu_file import model_description
     from .scenario import check_components, flush_notes, load_system, parameters_for, user_fmu_paths
     from .ssp_archive import check_target, write_ssp
     check_target(output, force)  # an unusable OUT.ssp is found before the FMUs are built

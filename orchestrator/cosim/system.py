@@ -22,6 +22,7 @@ from stretcher_fmi import ports
 from stretcher_fmi.errors import InputError
 from stretcher_fmi.isolators import VARIANT_NAMES
 
+from .contract import parameter_names, require_isolator_fmu, source_name, user_fmu
 from .experiment import DEFAULT_STEP, DEFAULT_STOP
 
 NS = {
@@ -190,7 +191,6 @@ def check_variant(name: str) -> str:
     str
     """
     if str(name).lower().endswith(".fmu"):
-        from .contract import user_fmu
         user_fmu(name)
         return name
     return isolator_variant(name)
@@ -215,7 +215,6 @@ def default_system(isolator: str = "WireRope", vehicle: str = "Vehicle") -> Syst
     source = check_variant(isolator)
     path = None
     if source.lower().endswith(".fmu"):
-        from .contract import require_isolator_fmu, source_name, user_fmu
         path = user_fmu(source)
         require_isolator_fmu(path)  # every contract port present: the swap keeps every connection
         source = source_name(path)
@@ -223,7 +222,6 @@ def default_system(isolator: str = "WireRope", vehicle: str = "Vehicle") -> Syst
     if source != system.elements["Isolator"].source:
         system.elements["Isolator"].source = source  # identical port sets (tested)
     if path is not None:  # a user's FMU gets the shipped values it declares, no others
-        from .contract import parameter_names
         known = parameter_names(path)
         iso = system.elements["Isolator"]
         iso.parameters = {k: v for k, v in iso.parameters.items() if k in known}

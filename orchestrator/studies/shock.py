@@ -155,7 +155,8 @@ def simulate(system, params: dict, duration: float, step: float, signals: list[s
     """Run a system through the FMUs (ours, and `user_fmus`: source -> path of a user's);
     returns (columns, data)."""
     from ..cosim.fmu_build import ensure_fmus
-    from ..cosim.master import DivergenceGuard, Master, Recorder
+    from ..cosim.master import Master
+    from ..cosim.observers import DivergenceGuard, Recorder
     fmu_paths = dict(user_fmus or {})
     ours = sorted({el.source for el in system.elements.values()} - set(fmu_paths))
     fmu_paths.update(ensure_fmus(names=ours) if ours else {})
