@@ -68,9 +68,9 @@ class Watchdog:
         if self.fired is not None:
             component, call, t, _ = self.fired
             self.fired = None
-            raise SimulationError(f"no answer within {self.timeout:g} s (--fmu-timeout); the "
+            raise SimulationError(f"no answer within {self.timeout:g} s (fmu_timeout); the "
                                   f"FMU hangs or is far too slow", component=component,
-                                  call=call, time=t)
+                                  call=call, time=t, names=("fmu_timeout",))
         if self.aborted:
             self.aborted = False
             raise KeyboardInterrupt
