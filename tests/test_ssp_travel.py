@@ -55,7 +55,7 @@ def test_a_flag_beside_system_replaces_the_stored_value_and_says_so(exported, tm
                    "--no-plots", "--json", "--out", str(tmp_path / "o"))
     assert proc.returncode == 0, proc.stderr
     notes = [line for line in proc.stderr.splitlines() if line.startswith("note:")]
-    assert f"note: --road gravel replaces the road that {exported.name} stores (asphalt at 60 km/h)" in notes
+    assert f"note: --road gravel replaces the road that {exported.name} stores (asphalt at 60 km/h; now gravel at 40 km/h)" in notes
     assert f"note: --duration 2 replaces the 4 s that {exported.name} stores" in notes
     summary = json.loads(proc.stdout)
     assert (summary["road"], summary["speed_kmh"], summary["duration_s"]) == ("gravel", 40.0, 2.0)
@@ -68,6 +68,7 @@ def test_compare_system_runs_on_the_stored_road(exported, tmp_path):
     proc = run_cli("compare", "Damped", "WireRope", "--system", str(exported), "--json",
                    "--out", str(tmp_path / "c"))
     assert proc.returncode == 0, proc.stderr
+    assert "replaces" not in proc.stderr  # compare's own variants swap by design
     scenario = json.loads((tmp_path / "c" / "compare.json").read_text())["scenario"]
     assert scenario == {"road": "asphalt", "speed_kmh": 60.0, "duration_s": 4.0, "step_s": 0.002}
 
@@ -174,6 +175,7 @@ def test_a_changed_connection_factor_has_no_coupling_estimate_of_the_default_cha
     assert summary["coupling_error_pct"] is None
     assert "connections differ from the default chain's" in summary["coupling_error_note"]
     assert f"deck_force1_z with factor {float(factor):g}" in summary["coupling_error_note"]
+    assert f"warning: the system's connections differ from the default chain's: Isolator.force1_z -> Vehicle.deck_force1_z with factor {float(factor):g}" in proc.stderr
 
 
 def test_isolator_and_set_beside_system_say_what_they_replace(exported, tmp_path):
@@ -187,3 +189,80 @@ def test_isolator_and_set_beside_system_say_what_they_replace(exported, tmp_path
                      f"note: --set Occupant.patient_mass=90.0 replaces the 110.0 that {name} stores"]
     summary = json.loads(proc.stdout)
     assert (summary["isolator"], summary["road"]) == ("WireRope", "asphalt")
+
+
+def test_cross_check_system_runs_the_flags_given_beside_it(exported, tmp_path):
+    """Every master runs the archive as resolved: --speed beside --system reaches them all,
+    and ours under Jacobi is `run --system … --speed 30 --algorithm jacobi`."""
+    proc = run_cli("cross-check", "--system", str(exported), "--speed", "30", "--with", "fmpy", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert f"note: --speed 30 replaces the 60 km/h that {exported.name} stores" in proc.stderr
+    rows = {m["master"].split()[0]: m for m in json.loads(proc.stdout)["masters"]}
+    run = run_cli("run", "--system", str(exported), "--speed", "30", "--algorithm", "jacobi",
+                  "--no-plots", "--json", "--out", str(tmp_path / "r"))
+    assert run.returncode == 0, run.stderr
+    ours = json.loads(run.stdout)
+    jacobi = json.loads(proc.stdout)["masters"][0]
+    assert jacobi["master"] == "stretcher-fmi (jacobi)"
+    for body in ("floor", "deck", "pelvis"):
+        assert jacobi["aw_z"][body] == pytest.approx(ours[body]["aw_z"], rel=1e-9)
+    assert abs(rows["fmpy"]["diff_pct"]["floor"]) < 0.5  # the same road at the same speed
+
+
+def test_cross_check_on_a_flat_road_has_no_ratio(tmp_path):
+    proc = run_cli("cross-check", "--road", "flat", "--duration", "1", "--with", "fmpy", "--json")
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert all(v is None for m in report["masters"] for v in m["diff_pct"].values())
+    assert any(n.startswith("n/a: the reference a_w,z is below 1e-6") for n in report["notes"])
+
+
+def test_cross_check_interrupted_leaves_nothing(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmp), MPLBACKEND="Agg")
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "cross-check", "--duration", "30",
+                             "--with", "fmpy"], stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                            text=True, env=env, cwd=tmp_path, start_new_session=True)
+    t0 = time.monotonic()
+    line = ""
+    while "running fmpy" not in line and time.monotonic() - t0 < 300:
+        line = proc.stderr.readline()
+        assert line or proc.poll() is None, "cross-check ended before fmpy started"
+    time.sleep(3.0)  # fmpy has unpacked the archive and is stepping
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C at a terminal: the whole group
+    proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert list(tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, message", [
+    (["cross-check", "--timeout", "99999999"], "--timeout 1e+08 s is more than a day"),
+    (["cross-check", "--with", ""], "--with names no master"),
+    (["compare", "--isolator", "damped"], "unrecognized arguments: --isolator"),
+    (["export-ssp", "x.ssp", "--step", "0.2"], "cannot be stable"),
+    (["export-ssp", "x.ssp", "--algorithm", "jacobi"], "export-ssp stores the step, not our master's algorithm"),
+    (["run", "--fmu-timeout", "0.000001"], "--fmu-timeout: must be in [0.1, 86400] s"),
+])
+def test_travel_flags_bad_input_is_one_line(args, message, tmp_path):
+    proc = run_cli(*args, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_scaled_force_to_the_deck_is_named_as_the_cause(exported, tmp_path):
+    conn = '<ssd:Connection startElement="Isolator" startConnector="force1_z" endElement="Occupant" endConnector="force1_z" />'
+    scaled = conn.replace(" />", '><ssc:LinearTransformation factor="0" offset="0.0" /></ssd:Connection>')
+    ssp = _edited(exported, tmp_path / "lt0.ssp", conn, scaled)
+    proc = run_cli("run", "--system", str(ssp), "--no-plots", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    error = [line for line in proc.stderr.splitlines() if "error:" in line]
+    assert len(error) == 1, proc.stderr
+    assert "connection Isolator.force1_z -> Occupant.force1_z scales the force by 0" in error[0]

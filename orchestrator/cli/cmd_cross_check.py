@@ -40,37 +40,64 @@ def register(sub) -> None:
     p.set_defaults(func=main)
 
 
+MAX_TIMEOUT = 86400.0  # a day: beyond it the wait is no bound at all (and overflows poll)
+
+
 def main(args) -> int:
     from ..cosim.interop import check_masters, installed_masters
-    from ..cosim.scenario import prepare
+    from ..cosim.scenario import flush_notes, prepare
     from ..studies.cross_check import REFERENCE, ExportedScenario, cross_check
     if getattr(args, "algorithm", "gauss-seidel") != "gauss-seidel":
         raise InputError("cross-check runs our master with both algorithms: drop --algorithm")
+    if args.timeout > MAX_TIMEOUT:
+        raise InputError(f"--timeout {args.timeout:g} s is more than a day ({MAX_TIMEOUT:g} s)")
+    missing = []
     if args.masters is None:
         masters, missing = installed_masters(ALL_MASTERS.split(","))
-        for name in missing:
-            print(f"note: {name} is not installed here, so it is left out "
-                  f"(pip install \"stretcher-fmi[crosscheck]\")", file=sys.stderr)
     else:
-        masters = check_masters(m for m in args.masters.split(",") if m.strip())
+        named = [m for m in args.masters.split(",") if m.strip()]
+        if not named:
+            raise InputError("--with names no master (give e.g. --with fmpy, or leave it out "
+                             "for every master installed here)")
+        masters = check_masters(named)
     if args.duration is None and not args.system:
         args.duration = DEFAULT_DURATION  # the other masters are slower than ours
     scenario = scenario_from_args(args)
     prepare(scenario)  # every input error before any work; fills in what --system stores
+    flush_notes()
+    for name in missing:
+        print(f"note: {name} is not installed here, so it is left out "
+              f"(pip install \"stretcher-fmi[crosscheck]\")", file=sys.stderr)
     progress = None if args.json else (lambda name: print(f"running {name} ...", file=sys.stderr))
-    if args.system:
-        rows = cross_check(args.system, masters, scenario.step, scenario.duration, args.timeout, progress)
-    else:
-        with ExportedScenario(scenario) as ssp:
-            rows = cross_check(ssp, masters, scenario.step, scenario.duration, args.timeout, progress)
+    # every master runs the same archive: the scenario as resolved (a --system with the flags
+    # given beside it), exported into a private temporary folder
+    with ExportedScenario(scenario) as ssp:
+        rows = cross_check(ssp, masters, scenario.step, scenario.duration, args.timeout, progress)
     if args.json:
         print(to_json({"system": args.system, "step_s": scenario.step, "duration_s": scenario.duration,
-                       "reference": REFERENCE,
+                       "reference": REFERENCE, "notes": _notes(rows, scenario),
                        "masters": [dict(master=r.master, aw_z=r.aw, diff_pct=r.diff_pct, error=r.error,
                                         wall_time_s=r.wall_s) for r in rows]}))
     else:
         _print(rows, scenario, args.system)
     return 1 if any(r.error for r in rows) else 0
+
+
+def _notes(rows, scenario) -> list[str]:
+    """What an engineer needs to read the differences."""
+    out = []
+    ref = rows[0].aw
+    if any(v is None for r in rows for v in r.diff_pct.values()):
+        out.append("n/a: the reference a_w,z is below 1e-6 m/s² (no excitation), so a ratio to it "
+                   "is not a number")
+    if any(r.master.startswith("fmpy") and not r.error for r in rows):
+        out.append("fmpy's simulate_ssp exchanges nothing before its first step: every force "
+                   "input is 0 N for one step, so the deck starts with a drop that rings out "
+                   "(measured on the default system: deck +0.6 % at 1 ms and +1.7 % at 2 ms over "
+                   "10 s; more on shorter drives)" if ref.get("deck", 0) > 0 else
+                   "fmpy's simulate_ssp exchanges nothing before its first step (every force "
+                   "input at 0 N for one step)")
+    return out
 
 
 def _pct(value) -> str:
@@ -96,3 +123,5 @@ def _print(rows, scenario, system) -> None:
     for r in rows:
         if r.error:
             print(f"{r.master}: {r.error}")
+    for note in _notes(rows, scenario):
+        print(f"note: {note}")

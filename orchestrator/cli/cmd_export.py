@@ -18,7 +18,13 @@ def register(sub) -> None:
 
 
 def main(args) -> int:
+    from stretcher_fmi.errors import InputError
+
     from ..cosim.ssp_export import export
+    if args.algorithm != "gauss-seidel":
+        raise InputError("export-ssp stores the step, not our master's algorithm (another "
+                         "master steps its own way; `run --system` takes --algorithm): drop "
+                         "--algorithm")
     out = export(scenario_from_args(args), args.output, args.force)
     print(f"wrote {out}")
     return 0

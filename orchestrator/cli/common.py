@@ -110,9 +110,18 @@ def add_isolator_fmu_argument(p) -> None:
     add_fmu_timeout_argument(p)
 
 
+def fmu_timeout(text: str) -> float:
+    """A watchdog bound the watchdog can keep: 0.1 s (its resolution, with a Python FMU's
+    own call overhead) to a day."""
+    value = positive_float(text)
+    if not 0.1 <= value <= 86400.0:
+        raise argparse.ArgumentTypeError(f"must be in [0.1, 86400] s, got {text}")
+    return value
+
+
 def add_fmu_timeout_argument(p) -> None:
     from ..cosim.watchdog import DEFAULT_TIMEOUT
-    p.add_argument("--fmu-timeout", type=positive_float, default=DEFAULT_TIMEOUT, metavar="S",
+    p.add_argument("--fmu-timeout", type=fmu_timeout, default=DEFAULT_TIMEOUT, metavar="S",
                    action=Once,
                    help=f"longest FMI call of a user's FMU, in s (default {DEFAULT_TIMEOUT:g}): "
                         f"a call that takes longer fails the run, naming the component, the "
@@ -199,7 +208,9 @@ def scenario_from_args(args, isolator: str | None = None) -> Scenario:
                     duration=args.duration or (None if stored else 60.0),
                     step=args.step or (None if stored else DEFAULT_STEP),
                     algorithm=args.algorithm, overrides=parse_overrides(args.set),
-                    system_file=args.system)
+                    system_file=args.system,
+                    # a sweep's own variants (compare) replace the stored isolator by design
+                    isolator_flag=None if isolator else ("--isolator-fmu" if fmu else "--isolator"))
 
 
 class Progress:

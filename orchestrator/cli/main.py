@@ -35,6 +35,8 @@ OWN_PACKAGES = {"orchestrator", "stretcher_fmi", "stretcher_fmi_fmus"}
 
 class _Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
+        # no abbreviations: `compare --isolator` must not become `--isolator-fmu`
+        kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
         # take "--step -1e-3" as a (negative) value, not as an unknown option, so that the
         # range check names the problem; argparse's own pattern misses exponents

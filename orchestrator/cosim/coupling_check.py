@@ -55,15 +55,11 @@ def _linear_chain(system, params: dict, algorithm: str):
         return None, "the chain is not Road, Vehicle, Isolator and Occupant of this package"
     if iso is None or physics_class(iso) is None:
         return None, "the isolator is a user's FMU (no linear model of it)"
-    from .system import default_connections
-    shipped = set(default_connections("Vehicle"))
-    extra = [c for c in system.connections if c not in shipped]  # the system's own first
-    differ = extra + sorted(shipped - set(system.connections), key=lambda c: c.label())
+    from .system import differs_from_default
+    differ = differs_from_default(system)
     if differ:  # the model is that of the shipped chain's coupling, factors included
-        c = differ[0]
-        what = f"{c.label()} with factor {c.factor:g}" if c.factor != 1.0 else c.label()
         return None, (f"the system's connections differ from the default chain's "
-                      f"({len(differ)} differ, e.g. {what})")
+                      f"(e.g. {differ[0]})")
     if params.get("Vehicle", {}).get("excitation_mode", 0) == 1:
         return None, "the Vehicle replays axle motion (excitation_mode 1)"
     try:

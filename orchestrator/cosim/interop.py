@@ -233,6 +233,7 @@ def run_in_child(name: str, ssp_path: Path, step: float, duration: float, signal
     dict of str to numpy.ndarray
     """
     import json
+    import os
     import signal
     import subprocess
     import sys
@@ -242,8 +243,11 @@ def run_in_child(name: str, ssp_path: Path, step: float, duration: float, signal
         job = {"master": name, "ssp": str(Path(ssp_path).resolve()), "step": step,
                "duration": duration, "signals": signals, "out": str(out)}
         try:
+            # the child's own temporary files (fmpy unpacks the archive) go into this folder,
+            # removed with it whatever ends the command
+            env = dict(os.environ, TMPDIR=tmp, TEMP=tmp, TMP=tmp)
             proc = subprocess.run([sys.executable, "-m", "orchestrator.cosim.interop", json.dumps(job)],
-                                  capture_output=True, text=True, timeout=timeout, cwd=tmp)
+                                  capture_output=True, text=True, timeout=timeout, cwd=tmp, env=env)
         except subprocess.TimeoutExpired:
             raise SimulationError(f"{name} did not finish within {timeout:g} s", call=name) from None
         if proc.returncode != 0 or not out.exists():

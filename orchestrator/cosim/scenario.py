@@ -39,6 +39,7 @@ class Scenario:
     system_file: str | None = None
     record_interval: float | None = None   # None: every step
     stored_road_label: str | None = None     # the stored road's name (road_label), once read
+    isolator_flag: str | None = "--isolator"  # how the user named the isolator (None: a sweep)
     vehicle: str = "Vehicle"
 
     def check(self) -> None:
@@ -157,7 +158,7 @@ def load_system(scenario: Scenario) -> System:
         if not scenario.system_file:
             return default_system(scenario.isolator, scenario.vehicle)
         system = load_system(Scenario(**{**scenario.__dict__, "isolator": None}))
-        _notes_once([_replaces_isolator(scenario, system, fmu.name)])
+        _notes_once(_replaces_isolator(scenario, system, fmu.name))
         return system.swap("Isolator", source_name(fmu), lambda s: _fmu_ports(fmu))
     if scenario.system_file:
         from .ssp_archive import load_ssp
@@ -167,7 +168,7 @@ def load_system(scenario: Scenario) -> System:
         system = default_system(scenario.isolator, scenario.vehicle)
     if scenario.system_file and scenario.isolator and "Isolator" in system.elements \
             and system.elements["Isolator"].source != scenario.isolator:
-        _notes_once([_replaces_isolator(scenario, system, scenario.isolator)])
+        _notes_once(_replaces_isolator(scenario, system, scenario.isolator))
         system = swap_isolator(system, scenario.isolator)
     if "Isolator" in system.elements:
         scenario.isolator = system.elements["Isolator"].source
@@ -214,8 +215,10 @@ def adopt_stored_experiment(scenario: Scenario, system: System) -> list[str]:
             if any(stored.get(k, v) != v for k, v in given.items()
                    if k not in ("duration", "speed_kmh")):
                 at = f" at {speed:g} km/h" if speed is not None else ""
+                now = given.get("speed_kmh") if scenario.speed_kmh is None else scenario.speed_kmh
+                then = f"; now {scenario.road} at {now:g} km/h" if now is not None else ""
                 notes.append(f"--road {scenario.road} replaces the road that {where} stores "
-                             f"({label}{at})")
+                             f"({label}{at}{then})")
         if scenario.speed_kmh is not None and speed is not None and \
                 not math.isclose(scenario.speed_kmh, speed, rel_tol=1e-12):
             notes.append(f"--speed {scenario.speed_kmh:g} replaces the {speed:g} km/h that "
@@ -227,10 +230,12 @@ def adopt_stored_experiment(scenario: Scenario, system: System) -> list[str]:
     return notes
 
 
-def _replaces_isolator(scenario: Scenario, system: System, given: str) -> str:
+def _replaces_isolator(scenario: Scenario, system: System, given: str) -> list[str]:
+    if scenario.isolator_flag is None:  # a sweep over variants (compare) swaps by design
+        return []
     stored = system.elements["Isolator"].source
-    return (f"--isolator {given} replaces the isolator that {Path(scenario.system_file).name} "
-            f"stores ({stored}, with its parameters)")
+    return [f"{scenario.isolator_flag} {given} replaces the isolator that "
+            f"{Path(scenario.system_file).name} stores ({stored}, with its parameters)"]
 
 
 # the road a system stores, as Scenario.road: its Road keeps the .ssv's settings
@@ -639,17 +644,25 @@ def design_warnings(system: System, params: dict[str, dict]) -> list[str]:
         One line per warning.
     """
     from stretcher_fmi.errors import StretcherError
+
+    from .system import differs_from_default
+    wiring = []
+    differ = differs_from_default(system)
+    if differ:  # a what-if wiring runs, but its figures are not the stretcher chain's
+        more = f" (+{len(differ) - 1} more)" if len(differ) > 1 else ""
+        wiring = [f"the system's connections differ from the default chain's: {differ[0]}"
+                  f"{more}; its figures are those of this wiring"]
     el = system.elements.get("Isolator")
     cls = physics_class(el.source) if el is not None else None
     if cls is None:
-        return []
+        return wiring
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         # only the warnings are wanted here: check_components reports the errors
         with suppress(StretcherError):
             cls(**params["Isolator"]).check_parameters()
-    return list(dict.fromkeys(str(w.message) for w in caught
-                              if issubclass(w.category, RuntimeWarning)))
+    return wiring + list(dict.fromkeys(str(w.message) for w in caught
+                                       if issubclass(w.category, RuntimeWarning)))
 
 
 _WARNED: set = set()
@@ -934,10 +947,21 @@ def check_at_rest(master, params: dict, scenario: Scenario) -> list[str]:
         if name in iso.out_index and f"static_load{i}" in iso_params:
             f = float(iso.out_buf[iso.out_index[name]])
             rows.append(f"mount {i} {f:.1f} N (static load {iso_params[f'static_load{i}']:.1f} N)")
+    iso_ok = all(abs(float(iso.out_buf[iso.out_index[f"force{i}_z"]]) - iso_params[f"static_load{i}"]) < 1e-6
+                 * max(1.0, abs(iso_params[f"static_load{i}"]))
+                 for i in range(1, ports.N_MOUNTS + 1)
+                 if f"force{i}_z" in iso.out_index and f"static_load{i}" in iso_params)
+    scaled = [c for c in master.system.connections if c.factor != 1.0 and c.end_element == "Occupant"]
+    if rows and iso_ok and scaled:  # the isolator is right: the wiring is what is not
+        c = scaled[0]
+        cause = (f"the isolator carries its static loads, but connection {c.label()} scales "
+                 f"the force by {c.factor:g}, so the deck does not get it")
+    else:
+        cause = ("the isolator must give force{i}_z = static_load{i} at zero deflection "
+                 "(`stretcher-fmi params --contract`)")
     msg = (f"the chain is not at rest after initialisation: deck a_z = {deck_az:.4g} m/s² at "
            f"t = 0 (at most {AT_REST_LIMIT:g}) on a floor at rest; vertical mount forces: "
-           f"{'; '.join(rows) or 'not available'} — the isolator must give force{{i}}_z = "
-           f"static_load{{i}} at zero deflection (`stretcher-fmi params --contract`)")
+           f"{'; '.join(rows) or 'not available'} — {cause}")
     if any(k.startswith("Isolator.static_load") for k in scenario.overrides):
         return [msg + " (static loads set by --set: running anyway)"]
     raise InputError(msg)

@@ -12,13 +12,10 @@ def export(scenario, output: Path, force: bool = False) -> Path:
     loads, overrides), so another master runs exactly what `run` would."""
     from .fmu_build import ensure_fmus
     from .fmu_file import model_description
-    from .scenario import check_components, flush_notes, load_system, parameters_for, user_fmu_paths
+    from .scenario import prepare, user_fmu_paths
     from .ssp_archive import check_target, write_ssp
     check_target(output, force)  # an unusable OUT.ssp is found before the FMUs are built
-    system = load_system(scenario)
-    params = parameters_for(system, scenario)
-    check_components(system, params)  # never export a system the run would refuse
-    flush_notes()
+    system, params = prepare(scenario)  # never export a system the run would refuse (its step too)
     system.stop_time = system.start_time + scenario.duration
     system.step_size = scenario.step
     paths = user_fmu_paths(scenario)

@@ -177,6 +177,31 @@ def default_connections(vehicle: str = "Vehicle") -> list[Connection]:
     return conns
 
 
+def differs_from_default(system: System) -> list[str]:
+    """The connections by which a stretcher chain (Vehicle, Isolator, Occupant and, with a
+    Road, the road) differs from the shipped one, the system's own first, factors included:
+    ``["Isolator.force1_z -> Vehicle.deck_force1_z with factor 0", ...]``; empty when it
+    is the shipped wiring (or not such a chain).
+
+    Parameters
+    ----------
+    system : System
+
+    Returns
+    -------
+    list of str
+    """
+    if not {"Vehicle", "Isolator", "Occupant"} <= set(system.elements):
+        return []
+    shipped = set(default_connections("Vehicle"))
+    if "Road" not in system.elements:
+        shipped = {c for c in shipped if c.start_element != "Road"}
+    extra = [c for c in system.connections if c not in shipped]
+    missing = sorted(shipped - set(system.connections), key=lambda c: c.label())
+    return [c.label() + (f" with factor {c.factor:g}" if c.factor != 1.0 else "")
+            for c in extra] + [f"{c.label()} missing" for c in missing]
+
+
 def check_variant(name: str) -> str:
     """The canonical name of a built-in isolator variant (any case), or `name` itself if it is
     the path of a user's isolator FMU (``*.fmu``, which must exist); else a one-line

@@ -23,6 +23,7 @@ from ..cosim.scenario import Scenario, run
 
 SIGNALS = {"floor": "Vehicle.floor_az", "deck": "Occupant.deck_az", "pelvis": "Occupant.pelvis_az"}
 REFERENCE = "stretcher-fmi (jacobi)"
+NO_EXCITATION = 1e-6  # m/s²: below it a_w,z is numerical noise (README: "n/a")
 
 
 @dataclass
@@ -91,8 +92,8 @@ def cross_check(ssp: Path, masters: list[str], step: float, duration: float, tim
         except SimulationError as exc:
             rows.append(MasterRow(label, error=str(exc)))
     ref = rows[0].aw
-    for row in rows:
-        row.diff_pct = {b: (v / ref[b] - 1.0) * 100.0 if ref.get(b) else None
+    for row in rows:  # a ratio to an excitation that is not there is not a number
+        row.diff_pct = {b: (v / ref[b] - 1.0) * 100.0 if ref.get(b, 0.0) >= NO_EXCITATION else None
                         for b, v in row.aw.items()}
     return rows
 
