@@ -89,7 +89,7 @@ def check_output(path: Path, label: str, *, ours=None, force: bool = False,
                          f"another path)", names=names)
     if ours is not None and not force and path.exists() and not ours(path):
         raise InputError(f"{label}: {path} exists and was not written by stretcher-fmi; give "
-                         f"--force to replace it, or another path", names=names)
+                         f"force to replace it, or another path", names=tuple(names) + ("force",))
     return path
 
 
@@ -410,3 +410,16 @@ def _alive(pid: int) -> bool:
     except PermissionError:  # another user's live process
         return True
     return True
+
+
+# ---- the layout version of the JSON files the commands write ----------------------------
+# summary.json, compare.json, shock.json, rig.json, identify.json, optimize.json, study.json:
+# each holds "schema_version": SCHEMA_VERSION first. It is raised when a key is removed,
+# renamed or changes its meaning or unit; new keys leave it unchanged.
+SCHEMA_VERSION = 1
+
+
+def versioned(obj: dict) -> dict:
+    """`obj` with ``schema_version`` as its first key."""
+    return {"schema_version": SCHEMA_VERSION, **{k: v for k, v in obj.items()
+                                                  if k != "schema_version"}}

@@ -65,7 +65,7 @@ def test_compare_on_two_roads_gives_one_table_and_each_roads_files(tmp_path, fmu
 
 @pytest.mark.slow
 def test_summary_json_files_carry_a_schema_version(tmp_path, fmu_paths):
-    from orchestrator.schema import SCHEMA_VERSION
+    from orchestrator.files import SCHEMA_VERSION
     runs = {"summary.json": ["run", "--duration", "1", "--no-plots"],
             "shock.json": ["shock", "--isolator", "Damped", "--duration", "1", "--no-plots"],
             "compare.json": ["compare", "WireRope", "--duration", "1"]}

@@ -428,13 +428,14 @@ def test_compare_interrupted_marks_the_partial_rows_and_keeps_the_finished(tmp_p
 
 def test_compare_interrupted_on_our_own_variants_marks_the_rows(tmp_path, fmu_paths):
     out = tmp_path / "c"
-    p = _start("compare", "Damped", "--duration", "60", "--out", out, cwd=tmp_path)
+    # a drive long enough that the signal lands in it, however fast this machine is
+    p = _start("compare", "Damped", "--duration", "600", "--out", out, cwd=tmp_path)
     time.sleep(7.0)  # some seconds driven
     p.send_signal(signal.SIGTERM)
     stdout, err = p.communicate(timeout=60)
     assert p.returncode == 143, err
     row = next(ln for ln in stdout.splitlines() if ln.startswith("Damped"))
-    assert "(partial: " in row and " of 60 s)" in row, stdout
+    assert "(partial: " in row and " of 600 s)" in row, stdout
     assert "PARTIAL:" in stdout
 
 

@@ -5,8 +5,8 @@ from stretcher_fmi.errors import InputError, StretcherError
 
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_csv, write_json
-from ..schema import SCHEMA_VERSION
-from .common import (add_output_arguments, add_scenario_arguments, error_line, integer,
+from ..files import SCHEMA_VERSION
+from .common import (add_output_arguments, add_scenario_arguments, error_line, failure_text, integer,
                      isolator_fmu_from_args, scenario_from_args)
 from .output import table
 
@@ -343,7 +343,7 @@ def _print_roads(roads, reports, oks, heave, notes) -> None:
         print(f"note: {note}")
     for r in roads:
         for n, err in reports[r]["failed"].items():
-            print(f"{n} on {r}: FAILED: {err}")
+            print(f"{n} on {r}: FAILED: {failure_text(err)}")
 
 
 def _print_one(args, report, ok, failed, partial, heave, out) -> int:
@@ -364,7 +364,7 @@ def _print_one(args, report, ok, failed, partial, heave, out) -> int:
         for note in report["notes"]:
             print(f"note: {note}")
         for n, err in failed.items():
-            print(f"{n}: FAILED: {err}")
+            print(f"{n}: FAILED: {failure_text(err)}")
         cut = [n for n, r in ok.items() if r.partial]
         if partial:
             print(f"PARTIAL: interrupted; {len(cut)} row(s) marked partial cover only the "

@@ -8,7 +8,7 @@ from stretcher_fmi.errors import InputError
 
 from ..cosim.system import isolator_variant
 from ..files import ResultFolder, to_json, write_figure, write_json
-from ..schema import versioned
+from ..files import versioned
 from .common import add_output_arguments, add_set_argument, decimal, integer, parse_overrides
 from .output import table
 

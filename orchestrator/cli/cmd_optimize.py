@@ -9,7 +9,7 @@ from stretcher_fmi.errors import InputError
 from ..cosim.experiment import DEFAULT_STEP
 from ..cosim.system import ISOLATOR_VARIANTS, isolator_variant
 from ..files import ResultFolder, to_json, write_figure, write_json
-from ..schema import versioned
+from ..files import versioned
 from .common import (
     add_jobs_arguments,
     add_output_arguments,

@@ -12,7 +12,7 @@ from pathlib import Path
 from stretcher_fmi.errors import InputError
 
 from ..files import ResultFolder, to_json, write_json
-from ..schema import versioned
+from ..files import versioned
 from .common import (
     decimal,
     add_jobs_arguments,

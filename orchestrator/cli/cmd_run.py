@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from ..files import ResultFolder, to_json, write_csv, write_json
-from ..schema import versioned
+from ..files import versioned
 from .common import (
     Progress,
     add_output_arguments,

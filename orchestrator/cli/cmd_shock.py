@@ -12,8 +12,9 @@ from stretcher_fmi.errors import InputError
 
 from ..cosim.system import ISOLATOR_VARIANTS
 from ..files import ResultFolder, to_json, write_csv, write_json
-from ..schema import versioned
+from ..files import versioned
 from .common import (
+    failure_text,
     decimal,
     add_jobs_arguments,
     add_output_arguments,
@@ -151,7 +152,7 @@ def print_report(report: dict, out: Path, stream=sys.stdout) -> None:
     print(f"thesis (best scheme): shock efficiency {THESIS['shock_efficiency_pct']} %, peak "
           f"relative displacement {THESIS['peak_relative_displacement_mm']} mm", file=stream)
     for n, err in report["failed"].items():
-        print(f"{n}: FAILED: {err}", file=stream)
+        print(f"{n}: FAILED: {failure_text(err)}", file=stream)
     print(f"results in {out}/", file=stream)
 
 

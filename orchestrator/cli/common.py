@@ -248,7 +248,14 @@ FLAGS = {
     "resume": "--resume", "jobs": "--jobs", "scheduler": "--scheduler", "out": "--out",
     "fs": "--fs", "time_column": "--time-column", "columns": "--column",
     "masses": "--masses", "quantile": "--quantile", "fmu_timeout": "--fmu-timeout",
+    "force": "--force",
 }
+
+
+def failure_text(text: str) -> str:
+    """A failure carried as text from a worker (a variant of compare or shock): the
+    parameters only a library can name, spelt as the flags a CLI user gives."""
+    return text.replace("(fmu_timeout)", f"({FLAGS['fmu_timeout']})")
 
 
 def error_line(exc) -> str:

@@ -9,6 +9,7 @@ there is no model to judge by: nothing is refused and the estimate is None with 
 from __future__ import annotations
 
 import math
+from contextlib import suppress
 from pathlib import Path
 
 import numpy as np
@@ -101,8 +102,9 @@ class StepStore:
     @classmethod
     def default(cls) -> "StepStore":
         if cls._default is None:
-            from .fmu_build import default_cache_dir
-            cls._default = cls(default_cache_dir().parent / "coupling-steps")
+            from .fmu_build import _usable, default_cache_dir
+            # beside the FMU cache this command uses: the user's own, checked (or a private one)
+            cls._default = cls(_usable(default_cache_dir()).parent / "coupling-steps")
         return cls._default
 
     def get(self, key: str):
@@ -123,7 +125,8 @@ class StepStore:
             for old in kept[:max(0, len(kept) - self.LIMIT)]:
                 old.unlink(missing_ok=True)
         except OSError:
-            tmp.unlink(missing_ok=True)
+            with suppress(OSError):  # a store that cannot be written is only a miss next time
+                tmp.unlink(missing_ok=True)
 
 
 def check_step(system, params: dict, step: float, algorithm: str) -> None:

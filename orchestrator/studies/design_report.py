@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import atomic_write, write_json
-from ..schema import versioned
+from ..files import versioned
 from .design_study import LIMIT_MM, ROADS, TARGETS, _eta
 
 CLASS_ORDER = ("passive", "adjustable passive", "semi-active", "active")

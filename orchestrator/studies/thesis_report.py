@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 
 from ..files import atomic_write, write_figure, write_json
-from ..schema import versioned
+from ..files import versioned
 from .thesis import (
     LIMIT_MM,
     ROADS,
