@@ -53,10 +53,13 @@ def test_1000_resets_of_one_fmu(name, record_property, fmu_paths):
 
 
 @pytest.mark.soak
-def test_100_resets_of_the_whole_chain(record_property, fmu_paths):
-    r = child("chain", "reset", 100)
+def test_300_resets_of_the_whole_chain(record_property, fmu_paths):
+    # 300 cycles: one allocator step of ~300 KB in the measured second half stays below
+    # 4 KB/cycle (over 100 cycles it read 5.9 once, 0.0-0.3 in every other run), while a
+    # leak of 4 KB per reset still shows
+    r = child("chain", "reset", 300)
     report(record_property, r, "chain reset")
-    assert r["mismatches"] == [] and r["cycles"] == 100
+    assert r["mismatches"] == [] and r["cycles"] == 300
     assert r["growth_kb_per_cycle"] < 4.0
 
 
