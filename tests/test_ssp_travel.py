@@ -266,3 +266,9 @@ def test_a_scaled_force_to_the_deck_is_named_as_the_cause(exported, tmp_path):
     error = [line for line in proc.stderr.splitlines() if "error:" in line]
     assert len(error) == 1, proc.stderr
     assert "connection Isolator.force1_z -> Occupant.force1_z scales the force by 0" in error[0]
+
+
+def test_version_names_the_installed_package():
+    from importlib.metadata import version
+    proc = run_cli("--version")
+    assert proc.returncode == 0 and proc.stdout.strip() == f"stretcher-fmi {version('stretcher-fmi')}"

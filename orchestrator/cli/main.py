@@ -69,12 +69,22 @@ def _refuse_repeats(parser: argparse.ArgumentParser) -> None:
                 _refuse_repeats(child)
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("stretcher-fmi")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "(not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="stretcher-fmi",
         description="Co-simulate an ambulance stretcher isolator with FMI components, "
                     "evaluate ride comfort per ISO 2631-1, compare isolator variants.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("--version", action="version", version=f"stretcher-fmi {_version()}",
+                        help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         try:
