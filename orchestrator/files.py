@@ -210,10 +210,8 @@ def private_folder(path: Path) -> Path:
     if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
         raise PermissionError(f"{path.parent} is writable by {_who(st.st_mode)} (mode "
                               f"{stat.S_IMODE(st.st_mode):04o})")
-    try:
+    with suppress(FileExistsError):  # an existing folder is checked below like a new one
         os.mkdir(path, 0o700)
-    except FileExistsError:
-        pass
     why = foreign(path)
     if why:
         raise PermissionError(f"{path} {why}")

@@ -24,11 +24,8 @@ def register(sub) -> None:
                     "Jacobi-like). Each other master runs in a child process. Nothing is "
                     "left on disk: the export and the samples live in private temporary "
                     "folders, removed at the end.")
-    add_scenario_arguments(p)
-    for action in p._actions:  # the other masters are slower than ours: a shorter default
-        if action.dest == "duration":
-            action.help = (f"simulated time in s (default {DEFAULT_DURATION:g}, or the "
-                           f"DefaultExperiment of --system)")
+    # the other masters are slower than ours: a shorter default drive
+    add_scenario_arguments(p, duration_default=DEFAULT_DURATION)
     p.add_argument("--with", dest="masters", default=None, metavar="M1,M2",
                    help=f"the other masters, comma-separated, of {ALL_MASTERS} (default: each of "
                         f"them installed here, fmpy always; pip install \"stretcher-fmi[crosscheck]\" "
@@ -86,7 +83,6 @@ def main(args) -> int:
 def _notes(rows, scenario) -> list[str]:
     """What an engineer needs to read the differences."""
     out = []
-    ref = rows[0].aw
     if any(v is None for r in rows for v in r.diff_pct.values()):
         out.append("n/a: the reference a_w,z is below 1e-6 m/s² (no excitation), so a ratio to it "
                    "is not a number")
@@ -94,9 +90,7 @@ def _notes(rows, scenario) -> list[str]:
         out.append("fmpy's simulate_ssp exchanges nothing before its first step: every force "
                    "input is 0 N for one step, so the deck starts with a drop that rings out "
                    "(measured on the default system: deck +0.6 % at 1 ms and +1.7 % at 2 ms over "
-                   "10 s; more on shorter drives)" if ref.get("deck", 0) > 0 else
-                   "fmpy's simulate_ssp exchanges nothing before its first step (every force "
-                   "input at 0 N for one step)")
+                   "10 s; more on shorter drives)")
     return out
 
 

@@ -60,7 +60,8 @@ def positive_float(text: str) -> float:
     return value
 
 
-def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) -> None:
+def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True,
+                           duration_default: float = 60.0) -> None:
     g = p.add_argument_group("scenario")
     if isolator:
         g.add_argument("--isolator", default=None, metavar="NAME",
@@ -73,7 +74,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser, isolator: bool = True) ->
     g.add_argument("--speed", type=positive_float, default=None, metavar="KMH",
                    help="vehicle speed in km/h (default: the road's, or the one --system stores)")
     g.add_argument("--duration", type=positive_float, default=None, metavar="S",
-                   help="simulated time in s (default 60, or the DefaultExperiment of --system)")
+                   help=f"simulated time in s (default {duration_default:g}, or the "
+                        f"DefaultExperiment of --system)")
     g.add_argument("--step", type=positive_float, default=None, metavar="S",
                    help=f"communication step in s (default {DEFAULT_STEP:g}, or the one --system "
                         f"stores: the coarsest that "

@@ -270,10 +270,9 @@ def _child_main(argv) -> int:
 
 
 if __name__ == "__main__":
+    import os
     import sys
-    sys.stdout.flush()
     code = _child_main(sys.argv[1:])
     sys.stdout.flush()
     sys.stderr.flush()
-    os_exit = __import__("os")._exit  # pythonfmu's native library may crash at finalisation
-    os_exit(code)
+    os._exit(code)  # no interpreter finalisation: pythonfmu's native library may crash in it

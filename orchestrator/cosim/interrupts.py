@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import signal
 import threading
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 
 from .observers import Observer
 from .watchdog import WATCHDOG
@@ -79,11 +79,9 @@ def die_with_parent(parent: int | None = None) -> None:
     """
     import ctypes
     import os
-    try:
+    with suppress(OSError, AttributeError):  # not Linux: no parent-death signal
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):  # not Linux
-        pass
     if parent is not None and os.getppid() != parent:
         os._exit(1)
 

@@ -20,6 +20,7 @@ import shutil
 import subprocess
 import sysconfig
 import tempfile
+from contextlib import suppress
 from functools import lru_cache
 from pathlib import Path
 
@@ -72,11 +73,9 @@ def _building_python() -> str:
     key), else ``sys.executable``."""
     import sys
     canonical = Path(sys.prefix) / "bin" / f"python{sys.version_info.major}.{sys.version_info.minor}"
-    try:
+    with suppress(OSError):  # an unreadable prefix: the executable as it was started
         if canonical.is_file() and os.path.samefile(canonical, sys.executable):
             return str(canonical)
-    except OSError:
-        pass
     return sys.executable
 
 

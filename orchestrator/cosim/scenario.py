@@ -210,7 +210,7 @@ def adopt_stored_experiment(scenario: Scenario, system: System) -> list[str]:
         stored = road.parameters
         label = road_label(stored)
         speed = stored.get("speed_kmh")
-        if scenario.road not in (None, STORED_ROAD):
+        if scenario.road is not None:
             given = road_parameters(scenario.road, None, scenario.duration)
             if any(stored.get(k, v) != v for k, v in given.items()
                    if k not in ("duration", "speed_kmh")):
@@ -223,8 +223,7 @@ def adopt_stored_experiment(scenario: Scenario, system: System) -> list[str]:
                 not math.isclose(scenario.speed_kmh, speed, rel_tol=1e-12):
             notes.append(f"--speed {scenario.speed_kmh:g} replaces the {speed:g} km/h that "
                          f"{where} stores")
-        if scenario.road is None:
-            scenario.road = STORED_ROAD
+        if scenario.road is None:  # it stays None: the Road keeps the .ssv's settings
             scenario.stored_road_label = label
     scenario.check()
     return notes
@@ -238,13 +237,9 @@ def _replaces_isolator(scenario: Scenario, system: System, given: str) -> list[s
             f"{Path(scenario.system_file).name} stores ({stored}, with its parameters)"]
 
 
-# the road a system stores, as Scenario.road: its Road keeps the .ssv's settings
-STORED_ROAD = "stored"
-
-
 def road_name(scenario: Scenario) -> str | None:
     """The road's name for tables and summaries: as given, or what the system stores."""
-    if scenario.road == STORED_ROAD:
+    if scenario.road is None:
         return scenario.stored_road_label or "the system's road"
     return scenario.road
 
@@ -339,7 +334,7 @@ def parameters_for(system: System, scenario: Scenario) -> dict[str, dict]:
     """
     params = {name: dict(el.parameters) for name, el in system.elements.items()}
     _check_values(system, params, "the system's parameter set (.ssv)", typed=True)
-    if "Road" in params and scenario.road == STORED_ROAD:  # the system's road, as stored
+    if "Road" in params and scenario.road is None:  # the system's road, as stored
         road = {"duration": float(scenario.duration)}
         if scenario.speed_kmh is not None:
             road["speed_kmh"] = float(scenario.speed_kmh)

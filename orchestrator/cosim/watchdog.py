@@ -26,6 +26,7 @@ import signal
 import sys
 import threading
 import time
+from contextlib import suppress
 
 from stretcher_fmi.errors import SimulationError
 
@@ -108,10 +109,8 @@ class Watchdog:
                 time.sleep(0.05)
             if self.busy is busy:  # native code that never returns: end the process
                 for hook in list(GIVE_UP):  # e.g. the command's result folders released
-                    try:
+                    with suppress(Exception):  # the process ends anyway
                         hook()
-                    except Exception:  # noqa: BLE001 - the process ends anyway
-                        pass
                 component, call, t, _ = busy
                 at = f" t={t:g} s" if isinstance(t, (int, float)) else ""
                 sys.stderr.write(f"stretcher-fmi: error: {component} {call}{at}: no answer "
