@@ -162,20 +162,27 @@ _FIGURE_MARK_KEY = {"png": "Software", "pdf": "Creator", "svg": "Creator", "ps":
                     "eps": "Creator"}
 
 
-def write_figure(path: Path, fig) -> Path:
-    """The figure written atomically, marked as the project's (`has_mark`) where the format
-    holds metadata."""
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+def figure_bytes(fig, fmt: str = "png") -> bytes:
+    """The figure as the bytes of a `fmt` file, marked as the project's (`has_mark`) where
+    the format holds metadata."""
+    import io
+    fmt = fmt.lower()
     key = _FIGURE_MARK_KEY.get(fmt)
     meta = {"metadata": {key: MARK}} if key else {}
+    # zlib level 3: a third faster than PIL's 6, the same size for plots (mostly white)
+    extra = {"pil_kwargs": {"compress_level": 3}} if fmt == "png" else {}
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110, format=fmt, **extra, **meta)
+    return buf.getvalue()
 
-    def write(p):
-        fmt = Path(path).suffix.lstrip(".") or "png"
-        # zlib level 3: a third faster than PIL's 6, the same size for plots (mostly white)
-        extra = {"pil_kwargs": {"compress_level": 3}} if fmt == "png" else {}
-        with open(p, "wb") as fh:
-            fig.savefig(fh, dpi=110, format=fmt, **extra, **meta)
-    out = atomic_write(path, write)
+
+def write_bytes(path: Path, data: bytes) -> Path:
+    return atomic_write(path, lambda p: p.write_bytes(data))
+
+
+def write_figure(path: Path, fig) -> Path:
+    """The figure written atomically (`figure_bytes`, in the format its suffix names)."""
+    out = write_bytes(path, figure_bytes(fig, Path(path).suffix.lstrip(".") or "png"))
     import sys
     plt = sys.modules.get("matplotlib.pyplot")  # a figure made without pyplot: nothing to close
     if plt is not None:

@@ -10,6 +10,7 @@ written is a failed run naming it; a value is read strictly or refused; an error
 component it comes from."""
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -407,23 +408,56 @@ def test_one_signal_ends_a_run_hung_in_a_user_fmu_and_keeps_what_was_done(sig, c
     assert "[PARTIAL]" in stdout
 
 
+def _plot_worker_of(proc, timeout=60.0) -> int:
+    """The pid of the run's plot worker (its only child that runs Python's -I -c)."""
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        assert proc.poll() is None, proc.communicate()
+        for pid in _descendants(proc.pid):
+            with contextlib.suppress(OSError):
+                if b"plot_worker" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                    return pid
+        time.sleep(0.02)
+    raise AssertionError("the run started no plot worker")
+
+
 def test_ctrl_c_while_plotting_keeps_the_complete_drive_and_says_so(tmp_path, fmu_paths):
-    """The drive is done and its files written when the plots start: Ctrl-C then ends the
-    command with code 130, a line saying the drive is complete and kept, and a summary that
-    lists exactly the files there and says partial (a plot is missing)."""
+    """The drive is done and its files written when the plots are awaited: Ctrl-C then ends
+    the command with code 130, a line saying the drive is complete and kept, a summary that
+    lists exactly the files there and says partial (a plot is missing), and no plot worker
+    left. The worker is stopped (SIGSTOP) so that the command is surely still plotting."""
     out = tmp_path / "r"
     p = _start("run", "--duration", "20", "--out", out, cwd=tmp_path)
+    worker = _plot_worker_of(p)
+    os.kill(worker, signal.SIGSTOP)
     _wait_for(out / "summary.json", p)
-    time.sleep(0.3)  # inside the plots (they take over a second for a 20 s drive)
+    time.sleep(0.3)  # the parent waits for the stopped worker's figures
     p.send_signal(signal.SIGINT)
     stdout, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
     assert "interrupted while plotting" in err and "Traceback" not in err, err
     s = _files_listed_are_the_files_there(out)
     assert s["partial"] is True and s["duration_s"] == pytest.approx(20.0)
+    assert "time_histories.png" not in s["files"]
     with open(out / "results.csv") as f:
         last = f.readlines()[-1]
     assert float(last.split(",")[0]) == pytest.approx(20.0)  # the whole drive is there
+    assert not _none_left([worker]), "the plot worker outlived the run"
+
+
+def test_a_plot_worker_that_dies_costs_no_plot(tmp_path, fmu_paths):
+    """The worker killed while the drive runs: the run draws both plots itself, exit 0,
+    the same pictures as a run whose worker drew them."""
+    out, ref = tmp_path / "killed", tmp_path / "ref"
+    p = _start("run", "--duration", "20", "--out", out, cwd=tmp_path)
+    os.kill(_plot_worker_of(p), signal.SIGKILL)
+    stdout, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    assert _files_listed_are_the_files_there(out)["partial"] is False
+    q = run_cli("run", "--duration", "20", "--out", str(ref))
+    assert q.returncode == 0, q.stderr
+    for name in ("time_histories.png", "psd.png"):
+        assert (out / name).read_bytes() == (ref / name).read_bytes(), name
 
 
 @pytest.mark.parametrize("broken, env, at, cause", [

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from stretcher_fmi.errors import DivergenceError
@@ -109,7 +110,8 @@ def main(args) -> int:
     scenario.fmi = fmi_from_args(args)
     prepared = prepare(scenario)  # every input error before any output
     system, params = prepared
-    with ResultFolder(args.out, owned=RUN_FILES) as folder:  # an unusable --out fails here
+    with ResultFolder(args.out, owned=RUN_FILES) as folder, \
+            _plot_worker(not args.no_plots) as worker:  # an unusable --out fails here
         out = folder.path
         bar = Progress("run", quiet=args.json)
         try:
@@ -117,6 +119,12 @@ def main(args) -> int:
         finally:
             bar.close()
         plots_due = not args.no_plots and len(result.data) > 32
+        clearance_mm = None
+        if plots_due and not result.partial:  # drawn in the worker while the files are written
+            from . import plots
+            from .plot_worker import Record
+            clearance_mm = plots.limiter_clearance_mm(system, params)
+            worker.submit(Record(result.columns, result.data, result.summary), clearance_mm)
         summary = versioned(dict(result.summary))
         if result.failure is not None:
             summary["failure"] = str(result.failure)
@@ -128,9 +136,8 @@ def main(args) -> int:
             write_json(folder.file("summary.json"), summary)
         interrupted = result.partial or stop.pending
         if plots_due and not interrupted:
-            from . import plots
             try:
-                _write_plots(result, folder, summary, plots.limiter_clearance_mm(system, params))
+                _write_plots(result, folder, summary, clearance_mm, worker)
             except KeyboardInterrupt:  # the drive is complete: say what is kept
                 print(f"stretcher-fmi run: interrupted while plotting; the complete drive's "
                       f"results.csv and summary.json are kept in {out}/ (the summary lists the "
@@ -158,17 +165,34 @@ def main(args) -> int:
     return 0
 
 
-def _write_plots(result, folder, summary: dict, clearance_mm) -> None:
-    """The plots, then summary.json again listing them and no longer partial: a run stopped
-    while plotting leaves a summary that says partial and lists only what exists."""
-    from . import plots
+@contextmanager
+def _plot_worker(wanted: bool):
+    """The plot worker (plot_worker), started before the drive when plots are wanted and
+    ended on every way out of the command."""
+    from .plot_worker import PlotWorker
+    worker = PlotWorker.start() if wanted else PlotWorker()
+    try:
+        yield worker
+    finally:
+        worker.close()
+
+
+def _write_plots(result, folder, summary: dict, clearance_mm, worker) -> None:
+    """The plots (as the worker drew them, or drawn here where it did not), then summary.json
+    again listing them and no longer partial: a run stopped while plotting leaves a summary
+    that says partial and lists only what exists."""
+    from ..files import write_bytes, write_figure
+    from .plot_worker import figure_for
+    drawn = worker.figures()
     listed = list(summary["files"])
     written = list(listed)
     try:
-        plots.time_histories(result, folder.file("time_histories.png"), clearance_mm)
-        written.append("time_histories.png")
-        plots.psd_plot(result, folder.file("psd.png"))
-        written.append("psd.png")
+        for kind, name in (("time_histories", "time_histories.png"), ("psd", "psd.png")):
+            if kind in drawn:
+                write_bytes(folder.file(name), drawn[kind])
+            else:
+                write_figure(folder.file(name), figure_for(kind, result, clearance_mm))
+            written.append(name)
     finally:  # files lists exactly what is there, also when a plot cannot be written
         summary.update(files=written, partial=result.partial or len(written) < len(listed) + 2)
         try:
