@@ -452,7 +452,8 @@ def test_the_semi_active_report_measures_every_other_law_on_the_same_spring():
                            "deck_target_pct": 45.0, "met": False, "worst_pelvis_eta_pct": 30.0,
                            "worst_eta_pct": 30.0, "physics": ph}}
     text = "\n".join(_semi_lines(ver))
-    rows = [ln for ln in text.splitlines() if ln.startswith("| ")]
+    head = text.split("The spring against the stroke")[0]
+    rows = [ln for ln in head.splitlines() if ln.startswith("| ")]
     assert len(rows) == 9 and all(ln.count("|") == 8 for ln in rows)  # 7 columns, no stray bar
     for law in ph["laws"]:
         b = law["best"]
@@ -464,6 +465,72 @@ def test_the_semi_active_report_measures_every_other_law_on_the_same_spring():
     assert f"the {best['label']} (" in sentence
     gain = best["best"]["pelvis_efficiency_pct"] - ph["design"]["pelvis_efficiency_pct"]
     assert f"({gain:+.1f} points against the design's law)" in sentence
+
+
+def _spring_scan(design, stroke_drive):
+    from orchestrator.studies.design_report import _semi_lines, _springs_text
+    from orchestrator.studies.design_study import SMOKE, DesignStudy
+    rec = {"variant": "LevelledSemiActive", "design": design,
+           "verification": {"worst_drive": {"road": "asphalt", "patient_mass": 50.0, "seed": 1,
+                                            "pelvis_efficiency_pct": 30.0,
+                                            "efficiency_pct": 30.0},
+                            "stroke_drive": stroke_drive}}
+    ph = DesignStudy(SMOKE, executor=None)._semi_physics(rec)
+    ver = {"semi-active": {"variant": "LevelledSemiActive", "target_pct": 40.0,
+                           "deck_target_pct": 45.0, "met": False, "worst_pelvis_eta_pct": 30.0,
+                           "worst_eta_pct": 30.0, "physics": ph}}
+    return ph, "\n".join(_semi_lines(ver)), _springs_text(ph)
+
+
+def test_a_softer_semi_active_spring_needs_more_stroke_and_the_report_says_whether_it_fits():
+    """The spring scan of the semi-active physics: η on the worst drive, stroke on the drive
+    that needed the most (here the heaviest patient on gravel); a softer spring carries the
+    same road with more relative motion (stroke rises as kz falls), and the design's own
+    row is the design's drive. The report's table has a row per spring and its sentence says
+    whether the softest fits the stroke, with the figures of the table."""
+    from orchestrator.studies.design_study import SPRING_FACTORS
+    design = {**SEMI, "Isolator.kz": 4000.0}  # ×0.7 still levels 110 kg on 150 mm
+    ph, text, sentences = _spring_scan(design, {"road": "gravel", "patient_mass": 110.0,
+                                                "seed": 2})
+    rows = ph["springs"]
+    assert [r["factor"] for r in rows] == list(SPRING_FACTORS)
+    assert [r["kz"] for r in rows] == pytest.approx([f * 4000.0 for f in SPRING_FACTORS])
+    strokes = [r["stroke_mm"] for r in sorted(rows, key=lambda r: r["kz"])]
+    assert strokes == sorted(strokes, reverse=True) and strokes[0] > strokes[-1] * 1.05
+    base = next(r for r in rows if r["factor"] == 1.0)
+    assert base["pelvis_efficiency_pct"] == pytest.approx(
+        ph["design"]["pelvis_efficiency_pct"], abs=1e-9)
+    table = text.split("The spring against the stroke")[1]
+    assert "gravel, 110 kg, road seed 2" in table
+    cells = [ln for ln in table.splitlines() if ln.startswith("| ") and "(×" in ln]
+    assert len(cells) == len(SPRING_FACTORS) and all(ln.count("|") == 6 for ln in cells)
+    soft = min(rows, key=lambda r: r["factor"])
+    (sentence,) = sentences
+    assert f"needs {soft['stroke_mm']:.1f} of {soft['clearance_mm']:g} mm stroke" in sentence
+    gain = soft["pelvis_efficiency_pct"] - base["pelvis_efficiency_pct"]
+    assert f"by {gain:+.1f} points" in sentence and sentence in text
+    fits = soft["contacts"] == 0 and soft["stroke_mm"] < 0.9 * soft["clearance_mm"]
+    assert ("not what limits" in sentence) == fits
+
+
+def test_a_levelled_spring_softer_than_its_actuator_can_level_is_named_not_driven():
+    """LevelledSemiActive levels the patient with a 150 mm actuator: mount load / kz must
+    fit in it, so with the heaviest patient (110 kg, 367.9 N a mount) kz below 2453 N/m
+    cannot be levelled. The design's 2505 N/m is just above; ×0.85 and ×0.7 are refused with
+    that reason, and the report says that the support's own limits hold the spring there."""
+    ph, text, sentences = _spring_scan(SEMI, {"road": "gravel", "patient_mass": 110.0,
+                                              "seed": 2})
+    soft = [r for r in ph["springs"] if r["factor"] < 1.0]
+    assert soft and all("level_stroke" in r["error"] for r in soft)
+    from stretcher_fmi.occupant import DECK_MASS
+    load = (110.0 + DECK_MASS) * 9.81 / 4  # N a mount: deck and patient on four
+    for r in soft:  # the extension the load needs is load / kz, the closed form
+        need = float(r["error"].rsplit("extension ", 1)[1].split()[0])
+        assert need == pytest.approx(load / r["kz"], rel=1e-5) and need > 0.15
+    assert load / SEMI["Isolator.kz"] <= 0.15
+    refused, held = sentences
+    assert "cannot be driven" in refused and "level_stroke" in refused
+    assert "the support's own limits" in held and held in text
 
 
 def test_a_design_that_diverges_on_the_screen_is_one_error_not_raw_warnings():

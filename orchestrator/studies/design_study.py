@@ -346,6 +346,9 @@ class DesignStudy:
         - "laws": each other command law (``LAW_SCANS``) on the same spring, valve and
           [c_min, c_max], the best of a short scan of its own gain (contact-free first): what
           changing the law alone would give.
+        - "springs": the design with its spring kz scaled by ``SPRING_FACTORS``, each on the
+          worst drive (η) and on the verification drive that needed the most stroke (stroke,
+          limiter contacts): whether a softer spring, which isolates more, fits the stroke.
 
         From the design's and its passive spring's records (``lock_figures``): the share of
         time the clipped command sits at c_max and the Wk-weighted deck acceleration variance
@@ -381,6 +384,11 @@ class DesignStudy:
         out["laws"] = [self._best_of_law(rec["variant"], d, law, label, settings(get), road,
                                          mass, seed, dur)
                        for law, label, settings in LAW_SCANS if law != int(get("control_law"))]
+        sd = (rec.get("verification") or {}).get("stroke_drive") or wd
+        out["stroke_drive"] = {"road": sd["road"], "patient_mass": sd["patient_mass"],
+                               "seed": sd["seed"]}
+        out["springs"] = [_spring_row(rec["variant"], d, f * get("kz"), f, wd, sd, dur)
+                          for f in SPRING_FACTORS]
         return out
 
     @staticmethod
@@ -568,6 +576,29 @@ def _screen_drive_row(variant, design, road, mass, seed, dur):
     row = {k: m[k] for k in ("pelvis_efficiency_pct", "efficiency_pct", "stroke_mm", "contacts")}
     row["clearance_mm"] = clr * 1e3
     return row, dr
+
+
+# the spring of the semi-active recommendation scaled by these, beside it (``_spring_row``)
+SPRING_FACTORS = (0.7, 0.85, 1.0)
+
+
+def _spring_row(variant, design, kz, factor, worst, stroke, dur) -> dict:
+    """The design at spring `kz`: pelvis and deck η on the `worst` drive, stroke against the
+    clearance and limiter contacts on the `stroke` drive (each a verification drive: road,
+    patient_mass, seed), both on the monolithic screen."""
+    d = {**design, "Isolator.kz": kz}
+    eta, _ = _screen_drive_row(variant, d, worst["road"], worst["patient_mass"], worst["seed"], dur)
+    same = all(worst[k] == stroke[k] for k in ("road", "patient_mass", "seed"))
+    st = eta if same else _screen_drive_row(variant, d, stroke["road"], stroke["patient_mass"],
+                                            stroke["seed"], dur)[0]
+    row = {"factor": factor, "kz": kz}
+    if "error" in eta or "error" in st:
+        row["error"] = eta.get("error") or st.get("error")
+        return row
+    row.update(pelvis_efficiency_pct=eta["pelvis_efficiency_pct"],
+               efficiency_pct=eta["efficiency_pct"], stroke_mm=st["stroke_mm"],
+               clearance_mm=st["clearance_mm"], contacts=st["contacts"])
+    return row
 
 
 # the other command laws of a semi-active damper (isolators.variants.SKYHOOK_PARAMS,

@@ -89,6 +89,7 @@ def summarize(ver: dict) -> dict:
     ver["per_road"] = per_road
     ver["worst_drive"] = (min(ok, key=lambda d: d["pelvis_efficiency_pct"]) if ok else None)
     ver["worst_deck_drive"] = (min(ok, key=lambda d: d["efficiency_pct"]) if ok else None)
+    ver["stroke_drive"] = (max(ok, key=lambda d: d["stroke_mm"] or 0.0) if ok else None)
     return ver
 
 
