@@ -584,3 +584,134 @@ def _springs_text(ph: dict) -> list[str]:
         f"{soft['stroke_mm']:.1f} of {soft['clearance_mm']:g} mm stroke on "
         f"{_spring_drive(ph)} ({soft['contacts']} limiter contacts) against "
         f"{base['stroke_mm']:.1f} mm at the design's spring: {verdict}"]
+
+
+def _loading_lines(ver: dict) -> list[str]:
+    rows = [(cls, v) for cls, v in ver.items() if v.get("loading") and "error" not in v["loading"]]
+    if not rows:
+        return []
+    L = ["", "## Laying the patient on a levelled support", "",
+         "The deck levelled empty, then the heaviest patient laid on it at standstill (the "
+         "floor held, deck and patient in heave on the four mounts, the isolator's own laws): "
+         "a levelled support's 0 mm static deflection is reached only once its actuators have "
+         "climbed; until then the deck sits on its limiter. This is a standstill transient, "
+         "not a drive: it is reported, and it does not enter the drive verdicts.", "",
+         "| class | variant | patient (kg) | time to level ±1 mm (s) | time on the stops (s) "
+         "| deepest sag (mm) | actuator extension (mm of stroke) |", "|---|---|---|---|---|---|---|"]
+    for cls, v in rows:
+        t = v["loading"]
+        L.append(f"| {cls} | {v['variant']} | {t['m_from']:g} → {t['m_to']:g} | "
+                 f"{_f(t['time_to_level_s'])} | {_f(t['time_on_stops_s'])} | "
+                 f"{_f(t['sag_max_mm'])} | {_f(t['extension_max_mm'], '{:.0f}')} of "
+                 f"{_f(t['stroke_mm'], '{:g}')} |")
+    return L
+
+
+def _bound_lines(study: dict) -> list[str]:
+    b = study.get("passive_bound")
+    if not b:
+        return []
+    g = b["gravel"]["model"]
+    L = ["", "## The passive heave bound", "",
+         f"From the model's expected floor PSD (the linearised chain's floor response at the "
+         f"stretcher centre to the ISO 8608 road PSD of each road, front and rear wheel a "
+         f"wheelbase apart), not from a record: the lightest patient's f_n on the stiffness "
+         f"that holds the heaviest within {LIMIT_MM:g} mm is {g['fn_lightest_hz']:.2f} Hz; "
+         f"below √2·f_n = {g['isolation_from_hz']:.2f} Hz a spring and a damper transmit at "
+         f"least 1:1.", "",
+         "| road | left/right tracks | Wk floor variance below √2·f_n | deck η bound (%) |",
+         "|---|---|---|---|"]
+    names = {"model": "the Road's coherence ρ(n) (the drives')", "coherent": "one profile (ρ = 1)",
+             "incoherent": "independent (ρ = 0)"}
+    for road, per in b.items():
+        for c, x in per.items():
+            L.append(f"| {road} | {names[c]} | {100 * x['share_below']:.0f} % | "
+                     f"{x['eta_bound_pct']:.1f} |")
+    L += ["", "The bound holds for springs and dampers in heave. An inerter in parallel (a "
+              "force ∝ the relative acceleration; no variant models one) lowers the frequency "
+              "below which |T| ≥ 1 and is the bound's limit; the patient's own modes act on "
+              "the deck as an absorber and pitch adds to the floor's motion; neither is in "
+              "the argument."]
+    return L
+
+
+def _rerun_lines(ver: dict) -> list[str]:
+    L = ["", "## Re-running the recommendations", "",
+         "Each recommendation's worst verification drive (lowest pelvis η) as a `stretcher-fmi "
+         "run` command (its deck η is the run's printed isolation efficiency, its pelvis a_w the "
+         "run's z column), and the isolator's every parameter as it runs (static loads come "
+         "from the patient):", ""]
+    any_ = False
+    for cls, v in ver.items():
+        if not v.get("run_line"):
+            continue
+        any_ = True
+        w = v["worst_drive"]
+        L += [f"**{cls}: {v['variant']}** — {w['road']}, {w['patient_mass']:g} kg, seed "
+              f"{w['seed']}: deck η {w['efficiency_pct']:.1f} %, pelvis a_w "
+              f"{w['aw_pelvis']:.4g} m/s² (pelvis η {w['pelvis_efficiency_pct']:.1f} %), floor "
+              f"{w['aw_floor']:.4g} m/s²", "", "```", v["run_line"], "```", "",
+              "Parameters: " + ", ".join(f"{k.split('.', 1)[1]} = {x:g}"
+                                         for k, x in v["parameters"].items()), ""]
+    return L if any_ else []
+
+
+def _reference_lines(study: dict) -> list[str]:
+    refs = study.get("references") or {}
+    if not refs:
+        return []
+    L = ["", "## Designs found by hand, on the same screen", ""]
+    best = {}
+    for variant, run in study["runs"].items():
+        b = best_screened(run)
+        if b:
+            best[variant] = b
+    for variant, r in refs.items():
+        b = best.get(variant)
+        L.append(f"- {variant} {_design(r['design'])}: worst pelvis / deck η {_f(r['pelvis'])} / "
+                 f"{_f(r['deck'])} % screened ({r['screen']}); the search's best "
+                 + (f"{_f(eta(b['screen']))} / {_f(deck_eta(b['screen']))} % ({b['found_by']})"
+                    if b else "none feasible") + ".")
+    return L
+
+
+def front_points(study: dict) -> list[dict]:
+    """Every screened design of every variant, with the recommendations marked (FMU figures)."""
+    pts = []
+    rec = {r["variant"]: r for r in study["recommended"].values()}
+    for variant, run in study["runs"].items():
+        for e in run["report"]["evaluations"]:
+            if not e["feasible"]:
+                continue
+            pts.append({"class": run["class"], "variant": variant, "label": variant,
+                        "worst_eta": e.get("pelvis-efficiency"), "static_mm": e["static_mm"],
+                        "power_w": e.get("power_w", 0.0), "recommended": False})
+    for variant, r in rec.items():
+        res = r["fmu"]
+        if res.get("ok"):
+            pts.append({"class": r["class"], "variant": variant, "label": f"{variant} (FMU)",
+                        "worst_eta": eta(res), "static_mm": res["static_mm"],
+                        "power_w": max(x["power_w"] for x in res["roads"].values()),
+                        "recommended": True})
+    return pts
+
+
+def write_report(study: dict, out: Path) -> dict:
+    from . import design_figures as df
+    out = Path(out)
+    ver = verdicts(study)
+    recs = [study["recommended"][c] for c in CLASS_ORDER if c in study["recommended"]]
+    details = [r["detail"] for r in recs]
+    labels = [f"{r['class']}: {r['variant']} ({r['detail_mass']:g} kg)" for r in recs]
+    figs = {"front": df.front_figure(front_points(study), out / "front.png",
+                                     target_pct=TARGETS["passive"],
+                                     semi_target_pct=TARGETS["semi-active"], limit_mm=LIMIT_MM)}
+    if details:
+        figs["transmissibility"] = df.transmissibility_figure(details, labels,
+                                                              out / "transmissibility.png")
+        figs["psd"] = df.psd_figure(details, labels, out / "psd.png")
+        figs["bump"] = df.bump_figure(details, labels, out / "bump.png")
+    md = markdown(study, ver, figs)
+    atomic_write(out / "report.md", lambda p: p.write_text(md))  # a link there is not followed
+    write_json(out / "study.json", versioned({**study, "verdicts": ver}))
+    return {"report": out / "report.md", "figures": figs, "verdicts": ver}
