@@ -467,7 +467,7 @@ def test_the_semi_active_report_measures_every_other_law_on_the_same_spring():
     assert f"({gain:+.1f} points against the design's law)" in sentence
 
 
-def _spring_scan(design, stroke_drive):
+def _spring_scan(design, stroke_drive, masses=None):
     from orchestrator.studies.design_report import _semi_lines, _springs_text
     from orchestrator.studies.design_study import SMOKE, DesignStudy
     rec = {"variant": "LevelledSemiActive", "design": design,
@@ -475,6 +475,8 @@ def _spring_scan(design, stroke_drive):
                                             "pelvis_efficiency_pct": 30.0,
                                             "efficiency_pct": 30.0},
                             "stroke_drive": stroke_drive}}
+    if masses:
+        rec["verification"]["masses"] = masses
     ph = DesignStudy(SMOKE, executor=None)._semi_physics(rec)
     ver = {"semi-active": {"variant": "LevelledSemiActive", "target_pct": 40.0,
                            "deck_target_pct": 45.0, "met": False, "worst_pelvis_eta_pct": 30.0,
@@ -517,11 +519,13 @@ def test_a_levelled_spring_softer_than_its_actuator_can_level_is_named_not_drive
     """LevelledSemiActive levels the patient with a 150 mm actuator: mount load / kz must
     fit in it, so with the heaviest patient (110 kg, 367.9 N a mount) kz below 2453 N/m
     cannot be levelled. The design's 2505 N/m is just above; ×0.85 and ×0.7 are refused with
-    that reason, and the report says that the support's own limits hold the spring there."""
-    ph, text, sentences = _spring_scan(SEMI, {"road": "gravel", "patient_mass": 110.0,
-                                              "seed": 2})
+    that reason — also when the drive that needed the most stroke carried a lighter patient —
+    and the report says that the support's own limits hold the spring there."""
+    ph, text, sentences = _spring_scan(SEMI, {"road": "gravel", "patient_mass": 75.0,
+                                              "seed": 2}, masses=[50.0, 75.0, 110.0])
     soft = [r for r in ph["springs"] if r["factor"] < 1.0]
-    assert soft and all("level_stroke" in r["error"] for r in soft)
+    assert soft and all("level_stroke" in r["error"] and "with the 110 kg patient" in r["error"]
+                        for r in soft)
     from stretcher_fmi.occupant import DECK_MASS
     load = (110.0 + DECK_MASS) * 9.81 / 4  # N a mount: deck and patient on four
     for r in soft:  # the extension the load needs is load / kz, the closed form

@@ -387,7 +387,8 @@ class DesignStudy:
         sd = (rec.get("verification") or {}).get("stroke_drive") or wd
         out["stroke_drive"] = {"road": sd["road"], "patient_mass": sd["patient_mass"],
                                "seed": sd["seed"]}
-        out["springs"] = [_spring_row(rec["variant"], d, f * get("kz"), f, wd, sd, dur)
+        masses = (rec.get("verification") or {}).get("masses") or self.masses
+        out["springs"] = [_spring_row(rec["variant"], d, f * get("kz"), f, wd, sd, dur, masses)
                           for f in SPRING_FACTORS]
         return out
 
@@ -582,11 +583,19 @@ def _screen_drive_row(variant, design, road, mass, seed, dur):
 SPRING_FACTORS = (0.7, 0.85, 1.0)
 
 
-def _spring_row(variant, design, kz, factor, worst, stroke, dur) -> dict:
+def _spring_row(variant, design, kz, factor, worst, stroke, dur, masses=()) -> dict:
     """The design at spring `kz`: pelvis and deck η on the `worst` drive, stroke against the
     clearance and limiter contacts on the `stroke` drive (each a verification drive: road,
-    patient_mass, seed), both on the monolithic screen."""
+    patient_mass, seed), both on the monolithic screen; first its static state with each of
+    the verification's patients (`masses`), which a spring too soft for one of them fails."""
+    from .design_eval import static_state
     d = {**design, "Isolator.kz": kz}
+    for m in sorted(masses, reverse=True):  # the heaviest is the likeliest to fail
+        try:
+            static_state(EvalSpec(isolator=variant, roads=(stroke["road"],)).at_mass(m), d)
+        except Exception as exc:  # noqa: BLE001 - a row of the report, never fatal
+            return {"factor": factor, "kz": kz,
+                    "error": f"with the {m:g} kg patient: " + " ".join(str(exc).split())}
     eta, _ = _screen_drive_row(variant, d, worst["road"], worst["patient_mass"], worst["seed"], dur)
     same = all(worst[k] == stroke[k] for k in ("road", "patient_mass", "seed"))
     st = eta if same else _screen_drive_row(variant, d, stroke["road"], stroke["patient_mass"],
