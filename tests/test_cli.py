@@ -257,3 +257,7 @@ def test_a_drive_that_runs_away_prints_no_comfort_figures(tmp_path, fmu_paths):
     s = json.loads((out / "summary.json").read_text())
     assert s["partial"] is True and "runaway" in s["failure"]
     assert s["duration_s"] < 20.0 and (out / "results.csv").stat().st_size > 0
+    # nor does summary.json hold them: null, and it says why
+    assert s["deck"] is None and s["floor"] is None and s["isolation_efficiency_pct"] is None
+    assert s["isolation_target_met"] is None and "diverged" in s["figures_withheld"]
+    assert s["limiter_contacts"] > 0  # counted up to the runaway: the contact that began it

@@ -101,6 +101,9 @@ def print_summary(s: dict, out: Path | None, stream=sys.stdout) -> None:
 
 
 RUN_FILES = ("results.csv", "summary.json", "time_histories.png", "psd.png")
+# the summary's figures of the whole record, left out (null) when the drive ran away
+RUNAWAY_FIGURES = ("floor", "deck", "pelvis", "head", "isolation_efficiency_pct",
+                   "isolation_target_met", "max_stroke_mm", "actuator_power_W")
 
 
 def main(args) -> int:
@@ -128,6 +131,10 @@ def main(args) -> int:
         summary = versioned(dict(result.summary))
         if result.failure is not None:
             summary["failure"] = str(result.failure)
+        if isinstance(result.failure, DivergenceError):  # its figures hold the runaway itself
+            summary.update({k: None for k in RUNAWAY_FIGURES if k in summary})
+            summary["figures_withheld"] = ("the drive diverged: a_w, η, stroke and power of a "
+                                           "record that ends in the runaway would only mislead")
         # a signal while the results are written waits until they are complete
         with deferred_interrupt() as stop:
             write_csv(folder.file("results.csv"), result.columns, result.data)

@@ -2,6 +2,7 @@
 or the robust design of a support for every patient (orchestrator.studies.design_study)."""
 from __future__ import annotations
 
+import argparse
 import sys
 
 from ..files import ResultFolder, to_json, write_json
@@ -10,58 +11,72 @@ from .common import add_jobs_arguments, add_output_arguments, decimal, non_negat
 STEPS = {"thesis": 14, "design": 23}  # progress() calls of each study (design: without alternates)
 
 
+THESIS_TEXT = (
+    "The thesis's design sequence: baseline wire rope -> wire-rope optimisation -> spring + "
+    "damper K-C matching -> the four two-stage schemes -> semi-active -> QZS and "
+    "self-levelling -> shock study of the finalists -> the thesis number by number (every "
+    "quantitative statement beside ours with the reason for the difference, the readings it "
+    "leaves open driven side by side, its optimisations re-run, a one-at-a-time sensitivity "
+    "of our assumed parameters). Writes report.md, study.json and PNG figures to --out.")
+DESIGN_TEXT = (
+    "Per class of support (passive, adjustable passive, semi-active, active) every variant "
+    "optimised for its worst patient's pelvis (--masses, both roads, the bump; static "
+    "deflection <= 30 mm at the heaviest, stroke within the limiter clearance; a GA seeded "
+    "with the shipped and contained designs, then Nelder-Mead from its best), the best "
+    "checked through the FMUs and verified on 60 s drives with 3 road seeds per road and "
+    "patient (the worst seed decides; a limiter contact is no pass); a class whose first "
+    "choice fails its verification verifies up to 2 more distinct designs of the next-best "
+    "screened ones and recommends the best that passes, or the best verified labelled as not "
+    "meeting the target with the drives that fail it; its +-20 % sensitivity, the command "
+    "that re-runs its worst drive, and the verdict against the pelvis targets (>= 30 % "
+    "passive and adjustable, >= 40 % semi-active or 45 % at the deck, the active bound "
+    "reported) with the physics where one is missed (semi-active: the valve lag, the c_max "
+    "lock, the ideal skyhook, the other command laws and a softer spring, measured on its "
+    "worst drive). Writes report.md, study.json and PNG figures to --out.")
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "study", help="reproduce the thesis's design sequence, or design a support that holds "
                       "for every patient; writes a report",
-        description="study thesis: baseline wire rope -> wire-rope optimisation -> spring + "
-                    "damper K-C matching -> the four two-stage schemes -> semi-active -> "
-                    "QZS and self-levelling -> shock study of the finalists -> the thesis "
-                    "number by number (every quantitative statement beside ours with the "
-                    "reason for the difference, the readings it leaves open driven side by "
-                    "side, its optimisations re-run, a one-at-a-time sensitivity of our "
-                    "assumed parameters). "
-                    "study design: per class of support (passive, adjustable passive, "
-                    "semi-active, active) every variant optimised for its worst patient's "
-                    "pelvis (--masses, both roads, the bump; static deflection <= 30 mm at the "
-                    "heaviest, stroke within the limiter clearance; a GA seeded with the "
-                    "shipped and contained designs, then Nelder-Mead from its best), the best "
-                    "checked through the FMUs and verified on 60 s drives with 3 road seeds "
-                    "per road and patient (the worst seed decides; a limiter contact is no "
-                    "pass); a class whose first choice fails its verification verifies up to "
-                    "2 more distinct designs of the next-best screened ones and recommends the "
-                    "best that passes, or the best verified labelled as not meeting the "
-                    "target with the drives that fail it; its +-20 % sensitivity, the command that re-runs its worst drive, "
-                    "and the verdict against the pelvis targets (>= 30 % passive and "
-                    "adjustable, >= 40 % semi-active or 45 % at the deck, the active bound "
-                    "reported) with the physics where one is missed (semi-active: the valve "
-                    "lag, the c_max lock, the ideal skyhook and the other command laws on the "
-                    "same spring, measured on its worst drive). Options marked 'design:' "
-                    "belong to study design alone. "
-                    "Both write report.md, study.json and PNG figures to --out.")
-    p.add_argument("which", choices=["thesis", "design"], help="the study to run")
-    p.add_argument("--quick", action="store_true",
-                   help="reduced budget (short drives, tiny populations): thesis about 2 "
-                        "minutes on 2 cores; design a screen of about half an hour with "
-                        "--jobs 2, verified on 20 s drives, not a verdict (the same as "
-                        "--budget quick)")
-    p.add_argument("--budget", choices=["full", "quick", "smoke"], default=None,
-                   help="design: the study's budget by name: full (the default, a verdict), "
-                        "quick (as --quick), smoke (every step of the study on the least that "
-                        "exercises it, 4 s drives and populations of 2-4: a check of an "
-                        "installation or a change end to end in a few minutes; none of its "
-                        "figures is a result)")
-    p.add_argument("--seed", type=non_negative_int, default=1, help="optimiser seed (default 1)")
-    p.add_argument("--masses", default=None, metavar="KG,KG,...",
-                   help="design: patient masses every design is judged over (default "
-                        "50,75,110: the patients an ambulance stretcher carries)")
-    p.add_argument("--quantile", type=decimal, default=None, metavar="Q",
-                   help="design: judge the Q-quantile of the unfavourable tail over the "
-                        "patients instead of the worst case (0 < Q <= 0.5)")
-    add_jobs_arguments(p, "local processes (default 1)",
-                       scheduler="evaluate on a Dask distributed cluster")
-    add_output_arguments(p, json="print the checks (thesis table / design verdicts) as JSON")
-    p.set_defaults(func=main)
+        description="study thesis: " + THESIS_TEXT + " study design: " + DESIGN_TEXT
+                    + " `stretcher-fmi study thesis --help` and `study design --help` list "
+                      "the options of each.")
+    which = p.add_subparsers(dest="which", metavar="{thesis,design}", required=True,
+                             help="the study to run")
+    thesis = which.add_parser("thesis", help="the thesis's design sequence, number by number",
+                              description=THESIS_TEXT)
+    design = which.add_parser("design", help="a support for every patient, per class, verified",
+                              description=DESIGN_TEXT)
+    thesis.add_argument("--quick", action="store_true",
+                        help="reduced budget (short drives, tiny populations): about 2 minutes "
+                             "on 2 cores")
+    design.add_argument("--quick", action="store_true",
+                        help="reduced budget: a screen of about half an hour with --jobs 2, "
+                             "verified on 20 s drives, not a verdict (the same as --budget "
+                             "quick)")
+    design.add_argument("--budget", choices=["full", "quick", "smoke"], default=None,
+                        help="the study's budget by name: full (the default, a verdict), quick "
+                             "(as --quick), smoke (every step of the study on the least that "
+                             "exercises it, 4 s drives and populations of 2-4: a check of an "
+                             "installation or a change end to end in a few minutes; none of "
+                             "its figures is a result)")
+    design.add_argument("--masses", default=None, metavar="KG,KG,...",
+                        help="patient masses every design is judged over (default 50,75,110: "
+                             "the patients an ambulance stretcher carries)")
+    design.add_argument("--quantile", type=decimal, default=None, metavar="Q",
+                        help="judge the Q-quantile of the unfavourable tail over the patients "
+                             "instead of the worst case (0 < Q <= 0.5)")
+    # given to `study thesis`, these are named as `study design`'s (_design_inputs)
+    for name in ("--budget", "--masses", "--quantile"):
+        thesis.add_argument(name, default=None, help=argparse.SUPPRESS)
+    for q, what in ((thesis, "the thesis table"), (design, "the design verdicts")):
+        q.add_argument("--seed", type=non_negative_int, default=1,
+                       help="optimiser seed (default 1)")
+        add_jobs_arguments(q, "local processes (default 1)",
+                           scheduler="evaluate on a Dask distributed cluster")
+        add_output_arguments(q, json=f"print the checks ({what}) as JSON")
+        q.set_defaults(func=main)
 
 
 def _design_inputs(args):
@@ -81,8 +96,6 @@ def _design_inputs(args):
                          names=("budget",))
     if args.masses is None:
         return DEFAULT_MASSES, check_quantile(args.quantile)
-    import argparse
-
     from .common import masses_list
     try:
         masses = masses_list(args.masses)

@@ -1,10 +1,11 @@
 """A run's plots drawn beside the work, in a child process: it imports matplotlib while the
 drive runs (half a second that otherwise follows the drive) and draws the figures while the
-parent writes results.csv (on two cores the plots then cost the run almost nothing).
+parent writes results.csv. One child draws both: a child per figure was measured slower on
+two cores (its second import of matplotlib competes with the drive).
 
 The child touches no file: it gives back each figure's PNG bytes and the parent writes them
 where the user asked, atomically, as it writes everything else. It ignores Ctrl-C (the parent
-decides what a signal stops) and dies with its parent (Linux: PR_SET_PDEATHSIG). Whatever goes
+decides what a signal stops) and dies with its parent (interrupts.die_with_parent). Whatever goes
 wrong in it — it cannot start, dies, answers nothing within `ANSWER_S`, or a figure fails —
 the parent draws that figure itself, so an error surfaces there as before.
 """
@@ -78,7 +79,7 @@ class PlotWorker:
         try:
             self.proc.stdin.write(payload)
             self.proc.stdin.close()
-        except OSError:
+        except (OSError, ValueError):  # a child that died, or closed already
             pass
 
     def _read(self) -> None:
@@ -110,21 +111,12 @@ class PlotWorker:
         self.proc = None
 
 
-def _die_with_parent() -> None:
-    try:
-        import ctypes
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 def serve(parent: int) -> None:
     """The child of process `parent`: warm up, read one record from stdin, answer
     {kind: PNG bytes} on stdout."""
+    from ..cosim.interrupts import die_with_parent
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent()
-    if os.getppid() != parent:  # the parent went before the line above
-        return
+    die_with_parent(parent)
     from ..files import figure_bytes
     from ..studies.figstyle import figure
     fig, ax = figure((1, 1))  # loads the fonts and the Agg canvas while the drive runs
