@@ -532,8 +532,19 @@ def test_a_levelled_spring_softer_than_its_actuator_can_level_is_named_not_drive
         need = float(r["error"].rsplit("extension ", 1)[1].split()[0])
         assert need == pytest.approx(load / r["kz"], rel=1e-5) and need > 0.15
     assert load / SEMI["Isolator.kz"] <= 0.15
-    refused, held = sentences
+    # beside each: the same drives with the actuator it needs, load / kz rounded up to 10 mm;
+    # the softer spring rides with more stroke on the same road
+    base = next(r for r in ph["springs"] if r["factor"] == 1.0)
+    for r in soft:
+        lo = r["longer_actuator"]
+        assert lo["level_stroke_m"] == pytest.approx(math.ceil(load / r["kz"] * 100) / 100)
+        assert lo["stroke_mm"] > base["stroke_mm"]
+    refused, longer, held = sentences
     assert "cannot be driven" in refused and "level_stroke" in refused
+    lo = min(soft, key=lambda r: r["factor"])["longer_actuator"]
+    assert f"with a {1e3 * lo['level_stroke_m']:.0f} mm levelling actuator" in longer
+    assert f"reaches {lo['pelvis_efficiency_pct']:.1f} % at the pelvis" in longer
+    assert f"| {min(r['kz'] for r in soft):.0f} with a {1e3 * lo['level_stroke_m']:.0f} mm" in text
     assert "the support's own limits" in held and held in text
 
 

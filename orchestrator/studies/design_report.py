@@ -549,6 +549,12 @@ def _spring_lines(ph: dict) -> list[str]:
         name = f"{r['kz']:.0f} (×{r['factor']:g}{', the design' if r['factor'] == 1.0 else ''})"
         if "error" in r:
             L.append(f"| {name} | not driven: {r['error']} | | | |")
+            lo = r.get("longer_actuator")
+            if lo and "error" not in lo:
+                L.append(f"| {r['kz']:.0f} with a {1e3 * lo['level_stroke_m']:.0f} mm levelling "
+                         f"actuator | {_f(lo['pelvis_efficiency_pct'])} | "
+                         f"{_f(lo['efficiency_pct'])} | {_f(lo['stroke_mm'])} of "
+                         f"{_f(lo['clearance_mm'], '{:g}')} | {lo['contacts']} |")
             continue
         L.append(f"| {name} | {_f(r['pelvis_efficiency_pct'])} | {_f(r['efficiency_pct'])} | "
                  f"{_f(r['stroke_mm'])} of {_f(r['clearance_mm'], '{:g}')} | {r['contacts']} |")
@@ -569,6 +575,13 @@ def _springs_text(ph: dict) -> list[str]:
         r = min(refused, key=lambda r: r["factor"])
         out.append(f"a spring {100 * (1 - r['factor']):.0f} % softer (kz {r['kz']:.0f} N/m) "
                    f"cannot be driven: {r['error']}")
+        lo = r.get("longer_actuator")
+        if lo and "error" not in lo:
+            out.append(f"with a {1e3 * lo['level_stroke_m']:.0f} mm levelling actuator that "
+                       f"spring reaches {lo['pelvis_efficiency_pct']:.1f} % at the pelvis on the "
+                       f"worst drive ({lo['pelvis_efficiency_pct'] - base['pelvis_efficiency_pct']:+.1f} "
+                       f"points) and needs {lo['stroke_mm']:.1f} of {lo['clearance_mm']:g} mm "
+                       f"stroke on {_spring_drive(ph)} ({lo['contacts']} limiter contacts)")
     soft = min(rows, key=lambda r: r["factor"])
     if soft is base:
         return out + ["no softer spring than the design's can be driven: the support's own "

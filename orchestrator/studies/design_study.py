@@ -587,27 +587,64 @@ def _spring_row(variant, design, kz, factor, worst, stroke, dur, masses=()) -> d
     """The design at spring `kz`: pelvis and deck η on the `worst` drive, stroke against the
     clearance and limiter contacts on the `stroke` drive (each a verification drive: road,
     patient_mass, seed), both on the monolithic screen; first its static state with each of
-    the verification's patients (`masses`), which a spring too soft for one of them fails."""
+    the verification's patients (`masses`), which a spring too soft for one of them fails.
+    A levelled support whose actuator cannot level the spring gets, beside its error, the
+    same drives with the actuator it would need ("longer_actuator": `level_stroke` the
+    largest static mount load / kz, rounded up to 10 mm): what a longer actuator buys."""
     from .design_eval import static_state
     d = {**design, "Isolator.kz": kz}
     for m in sorted(masses, reverse=True):  # the heaviest is the likeliest to fail
         try:
             static_state(EvalSpec(isolator=variant, roads=(stroke["road"],)).at_mass(m), d)
         except Exception as exc:  # noqa: BLE001 - a row of the report, never fatal
-            return {"factor": factor, "kz": kz,
-                    "error": f"with the {m:g} kg patient: " + " ".join(str(exc).split())}
+            row = {"factor": factor, "kz": kz,
+                   "error": f"with the {m:g} kg patient: " + " ".join(str(exc).split())}
+            need = _actuator_need(variant, d, stroke["road"], masses)
+            if need is not None and need > float(d.get("Isolator.level_stroke", 0.15)):
+                longer = _spring_drives(variant, {**d, "Isolator.level_stroke": need}, worst,
+                                        stroke, dur)
+                row["longer_actuator"] = {"level_stroke_m": need, **longer}
+            return row
+    return {"factor": factor, "kz": kz, **_spring_drives(variant, d, worst, stroke, dur)}
+
+
+def _spring_drives(variant, d, worst, stroke, dur) -> dict:
     eta, _ = _screen_drive_row(variant, d, worst["road"], worst["patient_mass"], worst["seed"], dur)
     same = all(worst[k] == stroke[k] for k in ("road", "patient_mass", "seed"))
     st = eta if same else _screen_drive_row(variant, d, stroke["road"], stroke["patient_mass"],
                                             stroke["seed"], dur)[0]
-    row = {"factor": factor, "kz": kz}
     if "error" in eta or "error" in st:
-        row["error"] = eta.get("error") or st.get("error")
-        return row
-    row.update(pelvis_efficiency_pct=eta["pelvis_efficiency_pct"],
-               efficiency_pct=eta["efficiency_pct"], stroke_mm=st["stroke_mm"],
-               clearance_mm=st["clearance_mm"], contacts=st["contacts"])
-    return row
+        return {"error": eta.get("error") or st.get("error")}
+    return {"pelvis_efficiency_pct": eta["pelvis_efficiency_pct"],
+            "efficiency_pct": eta["efficiency_pct"], "stroke_mm": st["stroke_mm"],
+            "clearance_mm": st["clearance_mm"], "contacts": st["contacts"]}
+
+
+def _actuator_need(variant, design, road, masses) -> float | None:
+    """The levelling actuator stroke (m) the heaviest of `masses` needs on this design's
+    spring — its largest static mount load / kz, rounded up to 10 mm — or None for a support
+    that does not level (or a load that no actuator in `level_stroke`'s range holds)."""
+    import math
+
+    from stretcher_fmi.isolators import VARIANTS
+
+    from ..cosim.scenario import prepare
+    cls = VARIANTS[variant]
+    if "level_stroke" not in {sp.name for sp in cls.parameter_specs()}:
+        return None
+    top = cls.parameter_spec("level_stroke").max
+    need = 0.0
+    for m in masses:
+        spec = EvalSpec(isolator=variant, roads=(road,)).at_mass(m)
+        try:
+            _, params = prepare(spec.scenario(road, {**design, "Isolator.level_stroke": top},
+                                              duration=1.0), check_step=False)
+        except Exception:  # noqa: BLE001 - no actuator in range holds it
+            return None
+        iso = params["Isolator"]
+        need = max([need] + [iso.get(f"static_load{j}", 0.0) / iso["kz"] for j in range(1, 5)])
+    need = math.ceil(need * 100.0 - 1e-9) / 100.0
+    return need if 0.0 < need <= top else None
 
 
 # the other command laws of a semi-active damper (isolators.variants.SKYHOOK_PARAMS,
