@@ -564,3 +564,45 @@ def test_a_design_that_diverges_on_the_screen_is_one_error_not_raw_warnings():
         r = evaluate(d, spec)
     assert not [w for w in seen if issubclass(w.category, RuntimeWarning)]
     assert r["ok"] or ("DivergenceError" in r["error"] and "non-finite" in r["error"])
+
+
+# ---- the semi-active target with a longer actuator and more clearance ----------------------------
+HARDWARE = {"Isolator.kz": 1753.5, "Isolator.c_sky": 300.0, "Isolator.c_min": 100.0,
+            "Isolator.c_max": 1989.0, "Isolator.cz": 50.0, "Isolator.level_stroke": 0.21,
+            "Isolator.limiter_clearance": 0.025}
+
+
+def _hardware_run(tmp_path, name, design, mass, seed, road):
+    sets = [a for k, v in design.items() for a in ("--set", f"{k}={v!r}")]
+    return run_cli("run", "--isolator", "LevelledSemiActive", *sets, "--set",
+                   f"Occupant.patient_mass={mass}", "--set", f"Road.seed={seed}", "--road", road,
+                   "--duration", "60", "--step", "0.001", "--no-plots", "--json",
+                   "--out", str(tmp_path / name))
+
+
+@pytest.mark.slow
+def test_the_semi_active_target_needs_a_longer_actuator_and_more_clearance(fmu_paths, tmp_path):
+    """The README's semi-active design with a 210 mm levelling actuator and a 25 mm limiter
+    clearance, on its verification's worst drive (asphalt, 50 kg, seed 1) and the drive that
+    needed the most stroke (gravel, 110 kg, seed 3), 60 s through the FMUs: the pelvis target
+    (≥ 40 %) met without a limiter contact. Each hardware change is needed: on the shipped
+    150 mm actuator the spring cannot level the 110 kg patient (load / kz = 0.21 m), and on the
+    shipped 20 mm clearance the gravel drive rides on the stops."""
+    p = _hardware_run(tmp_path, "worst", HARDWARE, 50.0, 1, "asphalt")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    pelvis_eta = 100.0 * (1.0 - s["pelvis"]["aw_z"] / s["floor"]["aw_z"])
+    assert pelvis_eta >= 40.0 and s["limiter_contacts"] == 0, (pelvis_eta, s["limiter_contacts"])
+    p = _hardware_run(tmp_path, "stroke", HARDWARE, 110.0, 3, "gravel")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["limiter_contacts"] == 0 and s["max_stroke_mm"] < 25.0
+    assert s["max_stroke_mm"] > 20.0  # more than the shipped clearance: ...
+    p = _hardware_run(tmp_path, "clear20", {**HARDWARE, "Isolator.limiter_clearance": 0.02},
+                      110.0, 3, "gravel")
+    assert p.returncode == 0 and json.loads(p.stdout)["limiter_contacts"] > 0  # ... which binds
+    p = _hardware_run(tmp_path, "act150", {**HARDWARE, "Isolator.level_stroke": 0.15},
+                      110.0, 3, "gravel")
+    assert p.returncode == 2 and "level_stroke" in p.stderr and len(p.stderr.splitlines()) == 1
+    load = (110.0 + 40.0) * 9.81 / 4
+    assert f"{load / HARDWARE['Isolator.kz']:.6g}" in p.stderr
