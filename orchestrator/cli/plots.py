@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from stretcher_fmi.comfort.spectra import fast_length
+
 from ..studies.figstyle import (  # noqa: F401  (re-exported: the commands draw with them)
     MARKERS, PSD_EDGE_DB, PSD_RANGE, STYLES, WK_BAND, WK_SENSITIVE, content_edge, figure,
     log_ticks, margins, psd_axes)
@@ -57,23 +59,8 @@ def causal_weighting(x, fs: float, weighting: str) -> np.ndarray:
     the record continued by CAUSAL_PAD_S of x[0], into which the circular convolution wraps."""
     from stretcher_fmi.comfort.weighting import apply_weighting
     x = np.asarray(x, dtype=float)
-    n = _fast_length(len(x) + int(round(CAUSAL_PAD_S * fs)))
+    n = fast_length(len(x) + int(round(CAUSAL_PAD_S * fs)))
     return apply_weighting(np.concatenate([x, np.full(n - len(x), x[0])]), fs, weighting)[:len(x)]
-
-
-def _fast_length(n: int) -> int:
-    """The smallest length ≥ n with no prime factor above 5 (a fast FFT)."""
-    best, p5 = 2 * n, 1
-    while p5 < best:
-        p35 = p5
-        while p35 < best:
-            p = p35
-            while p < n:
-                p *= 2
-            best = min(best, p)
-            p35 *= 3
-        p5 *= 5
-    return best
 
 
 def _summary_aw(result, where: str, axis: str, x, fs: float, weighting: str) -> float:

@@ -21,6 +21,22 @@ import numpy as np
 OVERLAP = 0.75  # the Hann² windows at this overlap sum to a constant
 
 
+def fast_length(n: int) -> int:
+    """The smallest length ≥ n with no prime factor above 5: an FFT of it is fast (pocketfft
+    takes a length with a large prime factor by Bluestein's algorithm, ten times slower)."""
+    best, p5 = 2 * n, 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            p = p35
+            while p < n:
+                p *= 2
+            best = min(best, p)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
 def cross_spectra(records, fs: float, segment_s: float):
     """(f, S) with S[i][j] the one-sided cross-spectral density of records i and j
     (scipy's convention: conj(X_i)·X_j; S[i][i] real, the PSD), segments of `segment_s`

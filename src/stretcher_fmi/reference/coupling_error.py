@@ -272,8 +272,9 @@ def coupling_errors(chain: LinearChain, R: np.ndarray, h: float, algorithm: str,
         the road excites nothing.
     """
     from ..comfort.evaluate import weighted_rms
+    from ..comfort.spectra import fast_length
     n = R.shape[0]
-    nfft = 2 * n
+    nfft = fast_length(2 * n)  # at least twice the record: a linear convolution
     Rf = np.fft.rfft(R - R[0], nfft, axis=0)
     f = np.fft.rfftfreq(nfft, h)
     names = list(labels)
