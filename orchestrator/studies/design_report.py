@@ -530,6 +530,10 @@ def _semi_lines(ver: dict) -> list[str]:
     return L + _spring_lines(ph)
 
 
+def _contacts(n: int) -> str:
+    return f"{n} limiter contact" + ("" if n == 1 else "s")
+
+
 def _spring_drive(ph: dict) -> str:
     sd = ph["stroke_drive"]
     return f"{sd['road']}, {sd['patient_mass']:g} kg, road seed {sd['seed']}"
@@ -581,11 +585,12 @@ def _springs_text(ph: dict) -> list[str]:
                        f"spring reaches {lo['pelvis_efficiency_pct']:.1f} % at the pelvis on the "
                        f"worst drive ({lo['pelvis_efficiency_pct'] - base['pelvis_efficiency_pct']:+.1f} "
                        f"points) and needs {lo['stroke_mm']:.1f} of {lo['clearance_mm']:g} mm "
-                       f"stroke on {_spring_drive(ph)} ({lo['contacts']} limiter contacts)")
+                       f"stroke on {_spring_drive(ph)} ({_contacts(lo['contacts'])})")
     soft = min(rows, key=lambda r: r["factor"])
     if soft is base:
-        return out + ["no softer spring than the design's can be driven: the support's own "
-                      "limits, not the search, hold the spring where it is"] if refused else out
+        return out + ["on its own actuator no softer spring than the design's can be driven: "
+                      "the support's own limits, not the search, hold the spring where it "
+                      "is"] if refused else out
     gain = soft["pelvis_efficiency_pct"] - base["pelvis_efficiency_pct"]
     room = soft["stroke_mm"] / soft["clearance_mm"] if soft["clearance_mm"] else math.nan
     fits = soft["contacts"] == 0 and room < 0.9
@@ -595,7 +600,7 @@ def _springs_text(ph: dict) -> list[str]:
         f"a spring {100 * (1 - soft['factor']):.0f} % softer (kz {soft['kz']:.0f} N/m) "
         f"moves the worst drive's pelvis η by {gain:+.1f} points and needs "
         f"{soft['stroke_mm']:.1f} of {soft['clearance_mm']:g} mm stroke on "
-        f"{_spring_drive(ph)} ({soft['contacts']} limiter contacts) against "
+        f"{_spring_drive(ph)} ({_contacts(soft['contacts'])}) against "
         f"{base['stroke_mm']:.1f} mm at the design's spring: {verdict}"]
 
 
