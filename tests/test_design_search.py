@@ -403,6 +403,9 @@ def test_alternates_screened_out_of_reach_of_the_target_are_not_verified():
     # no target (active): every distinct design, best first
     assert kzs(lambda c: within_reach(c, None, None)) == [6000.0, 9000.0, 12000.0, 15000.0]
     assert kzs(None) == [6000.0, 9000.0, 12000.0, 15000.0]
+    # ... but an alternate that is to stand for a bound stays within 5 points of the first
+    # choice's screened 39 %: 36 does, 33 does not
+    assert kzs(lambda c: within_reach(c, None, None, first_eta=39.0)) == [6000.0]
 
 
 # ---- the other command laws of the semi-active recommendation -------------------------------

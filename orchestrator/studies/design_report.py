@@ -213,9 +213,10 @@ def _semi_why(study: dict, rec: dict, v: dict) -> str:
     if act is not None and act.get("verification"):
         from .verify import worst
         a = act["verification"]
+        touch = (f" (with {_contacts(a['contacts'])}: not a pass)" if a.get("contacts") else "")
         parts.append(f"the active skyhook, whose force can also push, reaches "
                      f"{worst(a, 'pelvis_efficiency_pct'):.1f} % at the pelvis on the same "
-                     f"drives")
+                     f"drives{touch}")
     parts.append(f"limits: {v.get('binding', 'n/a')}")
     return "; ".join(parts)
 

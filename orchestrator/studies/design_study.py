@@ -215,8 +215,10 @@ class DesignStudy:
         target, deck = TARGETS[cls], DECK_TARGETS.get(cls)
         tried = [rec]
         if not (rec["feasible"] and acceptable(rec["verification"], target, deck)):
+            first = eta(rec["screened"]) if rec.get("screened") else None
             pool = alternates(runs, cls, [rec], self.b.alternates, self._bounds(),
-                              checked=candidates, keep=lambda c: within_reach(c, target, deck))
+                              checked=candidates,
+                              keep=lambda c: within_reach(c, target, deck, first))
             for alt in pool:
                 self.progress(f"{cls}: verify alternate {len(tried)} ({alt['variant']}, "
                               f"{alt['found_by']})")
@@ -489,12 +491,14 @@ def distinct(a: dict, b: dict, bounds: dict, share: float = DISTINCT) -> bool:
     return False
 
 
-def within_reach(c: dict, target, deck_target) -> bool:
+def within_reach(c: dict, target, deck_target, first_eta: float | None = None) -> bool:
     """Whether a screened candidate could still meet its class's target on verification: its
     screened worst pelvis η (or deck η, where the class has a deck target) at most
-    ``HOPELESS_POINTS`` below the target; a class without a target keeps every candidate."""
+    ``HOPELESS_POINTS`` below the target. A class without a target (the active bound) keeps a
+    candidate screened at most ``HOPELESS_POINTS`` below its first choice's `first_eta` (every
+    candidate when it is not given): an alternate far below it cannot stand for the bound."""
     if target is None:
-        return True
+        return first_eta is None or eta(c["screen"]) >= first_eta - HOPELESS_POINTS
     if eta(c["screen"]) >= target - HOPELESS_POINTS:
         return True
     return deck_target is not None and deck_eta(c["screen"]) >= deck_target - HOPELESS_POINTS
@@ -609,14 +613,15 @@ def _spring_row(variant, design, kz, factor, worst, stroke, dur, masses=()) -> d
 
 
 def _spring_drives(variant, d, worst, stroke, dur) -> dict:
-    eta, _ = _screen_drive_row(variant, d, worst["road"], worst["patient_mass"], worst["seed"], dur)
+    on_worst, _ = _screen_drive_row(variant, d, worst["road"], worst["patient_mass"],
+                                    worst["seed"], dur)
     same = all(worst[k] == stroke[k] for k in ("road", "patient_mass", "seed"))
-    st = eta if same else _screen_drive_row(variant, d, stroke["road"], stroke["patient_mass"],
-                                            stroke["seed"], dur)[0]
-    if "error" in eta or "error" in st:
-        return {"error": eta.get("error") or st.get("error")}
-    return {"pelvis_efficiency_pct": eta["pelvis_efficiency_pct"],
-            "efficiency_pct": eta["efficiency_pct"], "stroke_mm": st["stroke_mm"],
+    st = on_worst if same else _screen_drive_row(variant, d, stroke["road"],
+                                                 stroke["patient_mass"], stroke["seed"], dur)[0]
+    if "error" in on_worst or "error" in st:
+        return {"error": on_worst.get("error") or st.get("error")}
+    return {"pelvis_efficiency_pct": on_worst["pelvis_efficiency_pct"],
+            "efficiency_pct": on_worst["efficiency_pct"], "stroke_mm": st["stroke_mm"],
             "clearance_mm": st["clearance_mm"], "contacts": st["contacts"]}
 
 
