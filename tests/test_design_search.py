@@ -358,7 +358,7 @@ def test_lock_figures_closed_form():
     throughout, at c_max when 2·c_sky ≥ c_max; a 20 Hz deck acceleration of amplitude A has a
     Wk-weighted 10–80 Hz variance |Wk(20 Hz)|²·A²/2, a 2 Hz floor none in that band."""
     from orchestrator.studies.design_eval import _Drive
-    from orchestrator.studies.design_study import lock_figures
+    from orchestrator.studies.semi_physics import lock_figures
     from stretcher_fmi.comfort.weighting import magnitude
     t = np.arange(0.0, 20.0, 1e-3)
     v = np.sin(2 * np.pi * 1.3 * t)
@@ -416,17 +416,17 @@ SEMI = {"Isolator.kz": 2505.0, "Isolator.c_sky": 300.0, "Isolator.c_min": 150.0,
 def test_a_no_jerk_skyhook_without_gain_is_the_passive_spring_it_contains():
     """c = G·|v_deck| with G = 0 and the clipped skyhook with c_sky = 0 both hold the valve at
     c_min: the same drive to round-off, whichever law computes it."""
-    from orchestrator.studies.design_study import DesignStudy
+    from orchestrator.studies.semi_physics import best_of_law
     args = ("asphalt", 50.0, 1, 4.0)
-    nojerk = DesignStudy._best_of_law("LevelledSemiActive", SEMI, 1, "no-jerk",
-                                      [{"Isolator.nojerk_gain": 0.0}], *args)
-    passive = DesignStudy._best_of_law("LevelledSemiActive", {**SEMI, "Isolator.c_sky": 0.0}, 0,
-                                       "clipped", [{}], *args)
+    nojerk = best_of_law("LevelledSemiActive", SEMI, 1, "no-jerk",
+                         [{"Isolator.nojerk_gain": 0.0}], *args)
+    passive = best_of_law("LevelledSemiActive", {**SEMI, "Isolator.c_sky": 0.0}, 0,
+                          "clipped", [{}], *args)
     a, b = nojerk["best"], passive["best"]
     assert a["pelvis_efficiency_pct"] == pytest.approx(b["pelvis_efficiency_pct"], abs=1e-9)
     assert a["efficiency_pct"] == pytest.approx(b["efficiency_pct"], abs=1e-9)
     # and the skyhook's gain is worth something: the designed law beats its passive spring
-    sky = DesignStudy._best_of_law("LevelledSemiActive", SEMI, 0, "clipped", [{}], *args)["best"]
+    sky = best_of_law("LevelledSemiActive", SEMI, 0, "clipped", [{}], *args)["best"]
     assert sky["pelvis_efficiency_pct"] > b["pelvis_efficiency_pct"] + 3.0
 
 
@@ -493,7 +493,7 @@ def test_a_softer_semi_active_spring_needs_more_stroke_and_the_report_says_wheth
     same road with more relative motion (stroke rises as kz falls), and the design's own
     row is the design's drive. The report's table has a row per spring and its sentence says
     whether the softest fits the stroke, with the figures of the table."""
-    from orchestrator.studies.design_study import SPRING_FACTORS
+    from orchestrator.studies.semi_physics import SPRING_FACTORS
     design = {**SEMI, "Isolator.kz": 4000.0}  # ×0.7 still levels 110 kg on 150 mm
     ph, text, sentences = _spring_scan(design, {"road": "gravel", "patient_mass": 110.0,
                                                 "seed": 2})

@@ -226,7 +226,7 @@ def _setting(setting: dict) -> str:
 
 
 def _laws_text(ph: dict) -> list[str]:
-    """The other command laws on the same spring (``DesignStudy._best_of_law``) in words."""
+    """The other command laws on the same spring (``semi_physics.best_of_law``) in words."""
     laws = [law for law in ph.get("laws") or [] if law.get("best")]
     d = (ph.get("design") or {}).get("pelvis_efficiency_pct")
     if not laws or d is None:
@@ -242,7 +242,7 @@ def _laws_text(ph: dict) -> list[str]:
 
 
 def _semi_physics_text(ph: dict) -> list[str]:
-    """The semi-active physics (``DesignStudy._semi_physics``) in words, its numbers only."""
+    """The semi-active physics (``semi_physics``) in words, its numbers only."""
     cases = ("design", "ideal_valve", "passive", "ideal_skyhook")
     if not ph or any("pelvis_efficiency_pct" not in (ph.get(c) or {}) for c in cases):
         return [f"the semi-active physics could not be measured ({ph.get('error')})"] \
@@ -477,7 +477,7 @@ def _fallback_lines(ver: dict, study: dict) -> list[str]:
 
 def _semi_lines(ver: dict) -> list[str]:
     """The semi-active class against its target: met or not, and where not, the physics the
-    study measured on its worst drive (``DesignStudy._semi_physics``)."""
+    study measured on its worst drive (``semi_physics``)."""
     v = ver.get("semi-active") or {}
     if not v.get("variant") or v.get("target_pct") is None:
         return []
@@ -541,7 +541,7 @@ def _spring_drive(ph: dict) -> str:
 
 
 def _spring_lines(ph: dict) -> list[str]:
-    """The spring scan (``design_study._spring_row``) as a table."""
+    """The spring scan (``semi_physics.spring_row``) as a table."""
     rows = ph.get("springs") or []
     if not rows:
         return []
