@@ -52,7 +52,7 @@ def register(sub) -> None:
                         help="reduced budget (short drives, tiny populations): about 2 minutes "
                              "on 2 cores")
     design.add_argument("--quick", action="store_true",
-                        help="reduced budget: a screen of about half an hour with --jobs 2, "
+                        help="reduced budget: a screen of 10 minutes with --jobs 2 on 2 idle cores, "
                              "verified on 20 s drives, not a verdict (the same as --budget "
                              "quick)")
     design.add_argument("--budget", choices=["full", "quick", "smoke"], default=None,
