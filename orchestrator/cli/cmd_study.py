@@ -52,9 +52,9 @@ def register(sub) -> None:
                         help="reduced budget (short drives, tiny populations): about 2 minutes "
                              "on 2 cores")
     design.add_argument("--quick", action="store_true",
-                        help="reduced budget: a screen of 10 minutes with --jobs 2 on 2 idle cores, "
-                             "verified on 20 s drives, not a verdict (the same as --budget "
-                             "quick)")
+                        help="reduced budget: a screen of 10 minutes with --jobs 2 on 2 idle "
+                             "cores, verified on 20 s drives, not a verdict (the same as "
+                             "--budget quick)")
     design.add_argument("--budget", choices=["full", "quick", "smoke"], default=None,
                         help="the study's budget by name: full (the default, a verdict), quick "
                              "(as --quick), smoke (every step of the study on the least that "
