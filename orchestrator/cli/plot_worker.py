@@ -20,7 +20,10 @@ import threading
 from pathlib import Path
 
 ANSWER_S = 120.0   # s the parent waits for the figures before it draws them itself
-_KINDS = ("time_histories", "psd")
+# a record larger than this (bytes) is drawn by the command itself: the child's copy would
+# double its memory (observers.Recorder spills records this large to disk)
+MAX_RECORD_BYTES = 64e6
+KINDS = ("time_histories", "psd")
 
 
 class Record:
@@ -67,7 +70,7 @@ class PlotWorker:
 
     def submit(self, record: Record, clearance_mm) -> None:
         """Send the record (from a thread: the pipe takes it while the parent writes)."""
-        if self.proc is None:
+        if self.proc is None or record.data.nbytes > MAX_RECORD_BYTES:
             return
         payload = pickle.dumps((record, clearance_mm), protocol=pickle.HIGHEST_PROTOCOL)
         self._sender = threading.Thread(target=self._send, args=(payload,), daemon=True)
@@ -94,7 +97,7 @@ class PlotWorker:
             return {}
         self._reader.join(timeout)
         answer = self._answer if not self._reader.is_alive() else None
-        return {k: v for k, v in answer.items() if k in _KINDS and isinstance(v, bytes)} \
+        return {k: v for k, v in answer.items() if k in KINDS and isinstance(v, bytes)} \
             if isinstance(answer, dict) else {}
 
     def close(self) -> None:
@@ -127,7 +130,7 @@ def serve(parent: int) -> None:
     except (EOFError, pickle.UnpicklingError):
         return
     answer = {}
-    for kind in _KINDS:
+    for kind in KINDS:
         try:
             answer[kind] = figure_bytes(figure_for(kind, record, clearance_mm), "png")
         except Exception:  # the parent draws it and reports what went wrong
