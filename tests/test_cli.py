@@ -260,4 +260,5 @@ def test_a_drive_that_runs_away_prints_no_comfort_figures(tmp_path, fmu_paths):
     # nor does summary.json hold them: null, and it says why
     assert s["deck"] is None and s["floor"] is None and s["isolation_efficiency_pct"] is None
     assert s["isolation_target_met"] is None and "diverged" in s["figures_withheld"]
+    assert "coupling_error" not in s and not s["warnings"]  # no estimate judges the runaway
     assert s["limiter_contacts"] > 0  # counted up to the runaway: the contact that began it

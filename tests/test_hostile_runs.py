@@ -427,7 +427,7 @@ def test_ctrl_c_while_plotting_keeps_the_complete_drive_and_says_so(tmp_path, fm
     lists exactly the files there and says partial (a plot is missing), and no plot worker
     left. The worker is stopped (SIGSTOP) so that the command is surely still plotting."""
     out = tmp_path / "r"
-    p = _start("run", "--duration", "20", "--out", out, cwd=tmp_path)
+    p = _start("run", "--duration", "20", "--json", "--out", out, cwd=tmp_path)
     worker = _plot_worker_of(p)
     os.kill(worker, signal.SIGSTOP)
     _wait_for(out / "summary.json", p)
@@ -439,6 +439,7 @@ def test_ctrl_c_while_plotting_keeps_the_complete_drive_and_says_so(tmp_path, fm
     s = _files_listed_are_the_files_there(out)
     assert s["partial"] is True and s["duration_s"] == pytest.approx(20.0)
     assert "time_histories.png" not in s["files"]
+    assert json.loads(stdout) == s  # --json prints the summary as written
     with open(out / "results.csv") as f:
         last = f.readlines()[-1]
     assert float(last.split(",")[0]) == pytest.approx(20.0)  # the whole drive is there

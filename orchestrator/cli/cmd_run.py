@@ -146,6 +146,8 @@ def main(args) -> int:
             try:
                 _write_plots(result, folder, summary, clearance_mm, worker)
             except KeyboardInterrupt:  # the drive is complete: say what is kept
+                if args.json:  # the summary as written: partial, the plots it lists
+                    print(to_json(summary))
                 print(f"stretcher-fmi run: interrupted while plotting; the complete drive's "
                       f"results.csv and summary.json are kept in {out}/ (the summary lists the "
                       f"plots that were written and says partial)", file=sys.stderr)

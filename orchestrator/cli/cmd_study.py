@@ -39,9 +39,11 @@ def register(sub) -> None:
     p = sub.add_parser(
         "study", help="reproduce the thesis's design sequence, or design a support that holds "
                       "for every patient; writes a report",
-        description="study thesis: " + THESIS_TEXT + " study design: " + DESIGN_TEXT
-                    + " `stretcher-fmi study thesis --help` and `study design --help` list "
-                      "the options of each.")
+        description="study thesis: the thesis's design sequence, number by number, beside "
+                    "ours. study design: a support for every patient, per class of support, "
+                    "optimised, checked through the FMUs and verified on long drives. Each "
+                    "writes report.md, study.json and PNG figures; `stretcher-fmi study thesis "
+                    "--help` and `study design --help` say what each does and its options.")
     which = p.add_subparsers(dest="which", metavar="{thesis,design}", required=True,
                              help="the study to run")
     thesis = which.add_parser("thesis", help="the thesis's design sequence, number by number",

@@ -161,15 +161,6 @@ def _run_command(args, interrupt_exit_code) -> int:
         err = MissingModuleError(top)  # an install problem: say what to install
         print(f"stretcher-fmi {args.command}: error: {err.one_line()}", file=sys.stderr)
         return err.exit_code
-    except ModuleNotFoundError as exc:
-        top = (exc.name or "").split(".")[0]
-        if not top or top in OWN_PACKAGES or top in sys.stdlib_module_names:
-            raise  # a bug, not an install problem
-        if args.debug:
-            traceback.print_exc()
-        err = MissingModuleError(top)  # an install problem: say what to install
-        print(f"stretcher-fmi {args.command}: error: {err.one_line()}", file=sys.stderr)
-        return err.exit_code
     except KeyboardInterrupt:
         print(f"stretcher-fmi {args.command}: interrupted", file=sys.stderr)
         return interrupt_exit_code()

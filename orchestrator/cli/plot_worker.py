@@ -19,7 +19,9 @@ import sys
 import threading
 from pathlib import Path
 
-ANSWER_S = 120.0   # s the parent waits for the figures before it draws them itself
+# s the parent waits for the figures before it draws them itself: both take about 0.6 s on
+# an idle core, a few s on a loaded machine; past this the child is taken as stuck
+ANSWER_S = 15.0
 # a record larger than this (bytes) is drawn by the command itself: the child's copy would
 # double its memory (observers.Recorder spills records this large to disk)
 MAX_RECORD_BYTES = 64e6

@@ -277,7 +277,9 @@ def _run(scenario, fmu_paths, progress, master, observers, interrupt, prepared,
                 raise failure
         result = RunResult(scenario, recorder.columns, data, wall, {}, partial, params, failure)
         result.summary = summarize(result)
-        if _HALVING:  # the half-step span of a run's estimate: its a_w are all it gives
+        if _HALVING or failure is not None:
+            # the half-step span of a run's estimate: its a_w are all it gives; a drive that
+            # failed: an estimate of its coupling error (and its warning) would judge the failure
             result.summary["warnings"] = notes
             return result
         halving = None
