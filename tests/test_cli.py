@@ -31,6 +31,10 @@ def test_run_writes_results_summary_and_plots(tmp_path, fmu_paths):
     assert s["duration_s"] == pytest.approx(3.0)
     eff = (1 - s["deck"]["aw_z"] / s["floor"]["aw_z"]) * 100
     assert s["isolation_efficiency_pct"] == pytest.approx(eff)
+    at_patient = (1 - s["pelvis"]["aw_z"] / s["floor"]["aw_z"]) * 100  # the patient's η
+    assert s["pelvis_efficiency_pct"] == pytest.approx(at_patient)
+    assert (f"isolation efficiency at the patient (pelvis vs floor, vertical): "
+            f"{at_patient:.1f} %") in p.stdout
     header = (out / "results.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "time" and "Occupant.deck_az" in header
     assert not list(out.glob(".*.tmp"))
@@ -151,6 +155,9 @@ def test_run_on_a_flat_road_prints_a_summary(tmp_path, fmu_paths):
     s = json.loads((tmp_path / "f" / "summary.json").read_text())
     assert s["floor"]["aw_z"] < 1e-6 and s["speed_kmh"] == 40
     assert s["isolation_efficiency_pct"] is None and s["isolation_target_met"] is None
+    assert s["pelvis_efficiency_pct"] is None
+    line = next(x for x in p.stdout.splitlines() if x.startswith("isolation efficiency at the"))
+    assert "n/a (floor a_w,z" in line and "%" not in line
     assert (tmp_path / "f" / "time_histories.png").stat().st_size > 0
 
 
@@ -259,6 +266,7 @@ def test_a_drive_that_runs_away_prints_no_comfort_figures(tmp_path, fmu_paths):
     assert s["duration_s"] < 20.0 and (out / "results.csv").stat().st_size > 0
     # nor does summary.json hold them: null, and it says why
     assert s["deck"] is None and s["floor"] is None and s["isolation_efficiency_pct"] is None
+    assert s["pelvis_efficiency_pct"] is None
     assert s["isolation_target_met"] is None and "diverged" in s["figures_withheld"]
     assert "coupling_error" not in s and not s["warnings"]  # no estimate judges the runaway
     assert s["limiter_contacts"] > 0  # counted up to the runaway: the contact that began it

@@ -86,6 +86,14 @@ def print_summary(s: dict, out: Path | None, stream=sys.stdout) -> None:
           f"step {s['step_s']:g} s ({s['algorithm']})" + ("  [PARTIAL]" if s.get("partial") else ""), file=stream)
     print(table(summary_rows(s), ["weighted r.m.s. (m/s²)", "x (Wd)", "y (Wd)", "z (Wk; head Wj)"]), file=stream)
     print(f"isolation efficiency (deck vs floor, vertical): {efficiency_text(s)}", file=stream)
+    pe = s.get("pelvis_efficiency_pct")
+    if pe is None:
+        from stretcher_fmi.comfort.ratios import no_excitation_note
+        pe_text = no_excitation_note("floor a_w,z", s["floor"]["aw_z"])
+    else:
+        pe_text = f"{pe:.1f} % (the figure `study design` judges)"
+    print(f"isolation efficiency at the patient (pelvis vs floor, vertical): {pe_text}",
+          file=stream)
     print(f"static deflection {s['static_deflection_mm']:.1f} mm, max stroke {s['max_stroke_mm']:.1f} mm, "
           f"limiter contacts {s['limiter_contacts']}", file=stream)
     if s.get("actuator_power_W"):
@@ -103,7 +111,8 @@ def print_summary(s: dict, out: Path | None, stream=sys.stdout) -> None:
 RUN_FILES = ("results.csv", "summary.json", "time_histories.png", "psd.png")
 # the summary's figures of the whole record, left out (null) when the drive ran away
 RUNAWAY_FIGURES = ("floor", "deck", "pelvis", "head", "isolation_efficiency_pct",
-                   "isolation_target_met", "max_stroke_mm", "actuator_power_W")
+                   "pelvis_efficiency_pct", "isolation_target_met", "max_stroke_mm",
+                   "actuator_power_W")
 
 
 def main(args) -> int:

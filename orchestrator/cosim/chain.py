@@ -326,6 +326,8 @@ def comfort_figures(t: np.ndarray, col) -> dict:
     return {
         "floor": floor, "deck": deck, "pelvis": pelvis, "head": head,
         "isolation_efficiency_pct": eff,
+        # the patient's: what the design study judges (the deck flatters passive supports)
+        "pelvis_efficiency_pct": isolation_efficiency(pelvis["aw_z"], floor["aw_z"]),
         # a support that reaches the target only by riding on its stops does not pass
         "isolation_target_met": None if eff is None else bool(eff >= 30.0 and contacts == 0),
         "static_deflection_mm": float(np.mean(static) * 1000.0) if static else float("nan"),
