@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
+from support.signals import default_stop_signals  # tests/ is on sys.path
 
 pytestmark = pytest.mark.slow
 
@@ -100,7 +101,7 @@ def _start(*args, cwd, env=None):
     return subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
                             env={**os.environ, "MPLBACKEND": "Agg", **(env or {})},
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=default_stop_signals)
 
 
 def _wait_for(path: Path, proc, timeout=120.0):

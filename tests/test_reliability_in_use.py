@@ -17,17 +17,16 @@ import pytest
 
 from orchestrator.cosim.scenario import DEFAULT_STEP
 from conftest import run_cli
+from support.signals import default_stop_signals  # tests/ is on sys.path
 
 pytestmark = pytest.mark.slow
 
 
 def _start(*args, cwd, env=None):
-    # SIGINT back to its default in the child: a shell's background job (a CI started with
-    # '&') inherits it ignored, and Python then never sees Ctrl-C
     return subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
                             env={**os.environ, "MPLBACKEND": "Agg", **(env or {})},
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=default_stop_signals)
 
 
 def _wait_for(path: Path, timeout=120.0):

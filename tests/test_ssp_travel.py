@@ -5,6 +5,7 @@ import zipfile
 
 import pytest
 from conftest import run_cli
+from support.signals import default_stop_signals  # tests/ is on sys.path
 
 pytestmark = pytest.mark.slow
 
@@ -231,7 +232,8 @@ def test_cross_check_interrupted_leaves_nothing(tmp_path):
     env = dict(os.environ, TMPDIR=str(tmp), MPLBACKEND="Agg")
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "cross-check", "--duration", "30",
                              "--with", "fmpy"], stderr=subprocess.PIPE, stdout=subprocess.PIPE,
-                            text=True, env=env, cwd=tmp_path, start_new_session=True)
+                            text=True, env=env, cwd=tmp_path, start_new_session=True,
+                            preexec_fn=default_stop_signals)
     t0 = time.monotonic()
     line = ""
     while "running fmpy" not in line and time.monotonic() - t0 < 300:
