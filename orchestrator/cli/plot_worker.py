@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import threading
+from contextlib import suppress
 from pathlib import Path
 
 # s the parent waits for the figures before it draws them itself: both take about 0.6 s on
@@ -81,11 +82,9 @@ class PlotWorker:
         self._reader.start()
 
     def _send(self, payload: bytes) -> None:
-        try:
+        with suppress(OSError, ValueError):  # a child that died, or closed already
             self.proc.stdin.write(payload)
             self.proc.stdin.close()
-        except (OSError, ValueError):  # a child that died, or closed already
-            pass
 
     def _read(self) -> None:
         try:
@@ -109,10 +108,8 @@ class PlotWorker:
             self.proc.kill()
         self.proc.wait()
         for pipe in (self.proc.stdin, self.proc.stdout):
-            try:
+            with suppress(OSError):
                 pipe.close()
-            except OSError:
-                pass
         self.proc = None
 
 
@@ -133,9 +130,7 @@ def serve(parent: int) -> None:
         return
     answer = {}
     for kind in KINDS:
-        try:
+        with suppress(Exception):  # a figure left out: the parent draws it, and reports it
             answer[kind] = figure_bytes(figure_for(kind, record, clearance_mm), "png")
-        except Exception:  # the parent draws it and reports what went wrong
-            pass
     pickle.dump(answer, sys.stdout.buffer, protocol=pickle.HIGHEST_PROTOCOL)
     sys.stdout.buffer.flush()
